@@ -1,0 +1,27 @@
+"""ament_python package dac_ros: the DAC core, the bag tools and the nodes."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "dac_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="dac-ros maintainers",
+    maintainer_email="maintainers@dac-ros.dev",
+    description="Discriminator-Actor-Critic imitation learning over ROS 2.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+        ],
+    },
+)

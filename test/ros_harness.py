@@ -1,0 +1,97 @@
+"""Helpers for tests that start ROS 2 processes and talk to them over DDS."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+import uuid
+from pathlib import Path
+from typing import Callable
+
+ROOT = Path(__file__).resolve().parent.parent
+ROS2RUN = ROOT / "tools" / "bin" / "ros2run"
+
+
+class NodeProcess:
+    """A node started in its own process; output goes to a log file."""
+
+    def __init__(self, popen: subprocess.Popen, log_path: Path, name: str):
+        self.popen = popen
+        self.log_path = log_path
+        self.name = name
+
+    def log(self) -> str:
+        return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 15.0) -> int:
+        """Send ``sig`` and wait; kill after ``timeout`` s. Returns the exit code."""
+        if self.popen.poll() is None:
+            self.popen.send_signal(sig)
+            try:
+                self.popen.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait()
+        return self.popen.returncode
+
+
+def start_node(package: str, executable: str, *args: str, log_dir: Path,
+               env: dict[str, str] | None = None) -> NodeProcess:
+    """Start ``ros2run package executable args...`` with the test's ROS environment."""
+    log_path = Path(log_dir) / f"{package}.{executable}.{uuid.uuid4().hex[:6]}.log"
+    full_env = dict(os.environ)
+    full_env["PYTHONUNBUFFERED"] = "1"
+    if env:
+        full_env.update(env)
+    with open(log_path, "wb") as log_file:
+        popen = subprocess.Popen([str(ROS2RUN), package, executable, *args], stdout=log_file,
+                                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=full_env)
+    return NodeProcess(popen, log_path, f"{package}/{executable}")
+
+
+class RosClient:
+    """An rclpy node in a private context for use inside a test."""
+
+    def __init__(self, name: str | None = None):
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node(name or f"test_client_{uuid.uuid4().hex[:8]}", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float = 20.0, step: float = 0.02) -> bool:
+        """Spin until ``predicate()`` holds or ``timeout`` s pass. Returns the predicate's last value."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=step)
+        return predicate()
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def wait_for_service(self, client, timeout: float = 20.0) -> bool:
+        return self.spin_until(lambda: client.service_is_ready(), timeout)
+
+    def call(self, client, request, timeout: float = 20.0):
+        """Call a service and spin until the response arrives; raises TimeoutError."""
+        future = client.call_async(request)
+        if not self.spin_until(future.done, timeout):
+            raise TimeoutError(f"no response from {client.srv_name} within {timeout} s")
+        return future.result()
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
