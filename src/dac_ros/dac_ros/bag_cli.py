@@ -1,0 +1,148 @@
+"""``dac_bag``: inspect, filter and export demonstration bags (no ROS graph needed).
+
+    dac_bag info   PATH...                       bags, topics, episodes, success, lengths, durations
+    dac_bag list   PATH... [filters]             one line per episode
+    dac_bag export PATH... -o demos.npz [filters] numpy arrays for other tools
+
+PATH is a bag directory, a recording session directory (a folder of bags) or a
+glob; bags made by ``ros2 bag record`` work too, as long as they hold a
+``dac_msgs/msg/Transition`` topic for episodes. Exit status: 0 on success, 1
+when a bag cannot be read or nothing matched (the message names the file), 2
+on bad usage.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from dac_ros.bags import BagError, RecordedEpisode, find_bags, read_bag
+
+
+def _filters(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--task", help="keep only episodes of this task, e.g. KukaReach-v0")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--successful", action="store_true", help="keep only successful episodes")
+    group.add_argument("--failed", action="store_true", help="keep only unsuccessful episodes")
+    parser.add_argument("--min-length", type=int, default=0, help="drop episodes shorter than this many steps")
+    parser.add_argument("--max-length", type=int, default=None, help="drop episodes longer than this many steps")
+
+
+def _keep(episode: RecordedEpisode, args: argparse.Namespace) -> bool:
+    if args.task and episode.task != args.task:
+        return False
+    if args.successful and not episode.success:
+        return False
+    if args.failed and episode.success:
+        return False
+    if episode.length < args.min_length:
+        return False
+    return args.max_length is None or episode.length <= args.max_length
+
+
+def _length_stats(lengths: list[int]) -> str:
+    if not lengths:
+        return "-"
+    return f"min {min(lengths)}, median {float(np.median(lengths)):g}, max {max(lengths)}"
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    total_episodes, total_success, all_lengths = 0, 0, []
+    for bag in find_bags(args.paths):
+        contents = read_bag(bag)
+        episodes = contents.episodes
+        successes = sum(e.success for e in episodes)
+        print(f"{bag}")
+        print(f"  storage: {contents.storage or '?'}   duration: {contents.duration_s:.2f} s")
+        for topic, (msgtype, count) in sorted(contents.topics.items()):
+            print(f"  topic {topic:<40} {msgtype:<32} {count} messages")
+        lengths = [e.length for e in episodes]
+        tasks = sorted({e.task for e in episodes})
+        print(f"  episodes: {len(episodes)} complete ({successes} successful), "
+              f"{contents.incomplete_episodes} incomplete skipped; tasks: {', '.join(tasks) or '-'}")
+        print(f"  lengths: {_length_stats(lengths)}")
+        for key, value in sorted(contents.metadata.items()):
+            print(f"  {key}: {value}")
+        total_episodes += len(episodes)
+        total_success += successes
+        all_lengths += lengths
+    rate = f"{100.0 * total_success / total_episodes:.0f}%" if total_episodes else "-"
+    print(f"total: {total_episodes} episodes, {total_success} successful ({rate}), lengths {_length_stats(all_lengths)}")
+    return 0
+
+
+def _selected(args: argparse.Namespace) -> list[RecordedEpisode]:
+    return [e for bag in find_bags(args.paths) for e in read_bag(bag).episodes if _keep(e, args)]
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    episodes = _selected(args)
+    print(f"{'bag':<40} {'episode':>7} {'task':<16} {'target':>6} {'length':>6} {'success':>7}  operator")
+    for e in episodes:
+        print(f"{str(e.bag)[-40:]:<40} {e.episode_id:>7} {e.task:<16} {e.target:>6} {e.length:>6} "
+              f"{'yes' if e.success else 'no':>7}  {e.metadata.get('operator', '-')}")
+    print(f"{len(episodes)} episodes")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    episodes = _selected(args)
+    if not episodes:
+        raise BagError(f"no episode in {', '.join(args.paths)} matches the filters")
+    lengths = np.array([e.length for e in episodes], dtype=np.int64)
+    arrays = {
+        "observations": np.concatenate([e.observations for e in episodes]),
+        "actions": np.concatenate([e.actions for e in episodes]),
+        "next_observations": np.concatenate([e.next_observations for e in episodes]),
+        "rewards": np.concatenate([e.rewards for e in episodes]),
+        "episode_lengths": lengths,
+        "episode_starts": np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64),
+        "terminated": np.array([e.terminated for e in episodes]),
+        "truncated": np.array([e.truncated for e in episodes]),
+        "success": np.array([e.success for e in episodes]),
+        "target": np.array([e.target for e in episodes], dtype=np.int64),
+        "task": np.array([e.task for e in episodes]),
+        "bag": np.array([str(e.bag) for e in episodes]),
+        "episode_id": np.array([e.episode_id for e in episodes], dtype=np.int64),
+    }
+    output = Path(args.output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(output, **arrays)
+    print(f"wrote {len(episodes)} episodes, {int(lengths.sum())} transitions to {output}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="dac_bag", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    info = sub.add_parser("info", help="summarise bags: topics, episodes, success, lengths")
+    info.add_argument("paths", nargs="+", help="bags, session directories or globs")
+    info.set_defaults(func=cmd_info)
+    lister = sub.add_parser("list", help="one line per episode, with filters")
+    lister.add_argument("paths", nargs="+")
+    _filters(lister)
+    lister.set_defaults(func=cmd_list)
+    export = sub.add_parser("export", help="write the selected episodes' arrays to a .npz file")
+    export.add_argument("paths", nargs="+")
+    export.add_argument("-o", "--output", required=True, help="output .npz path")
+    _filters(export)
+    export.set_defaults(func=cmd_export)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except BagError as error:
+        print(f"dac_bag: {error}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
