@@ -8,7 +8,9 @@ the bag tools and the learner read with :func:`read_episodes` /
 What a bag must hold to yield episodes: one or more topics of type
 ``dac_msgs/msg/Transition``. Transitions are grouped by (topic, episode_id) and
 ordered by step; an episode is *complete* when its steps run 0..T-1 without a
-gap and the last one is terminated or truncated. Incomplete episodes (a
+gap and it ended: the last step is terminated or truncated, or an
+EpisodeSummary for it is in the bag (an operator stopped it; it then counts as
+truncated). Incomplete episodes (a
 recording that started or stopped mid-episode) are skipped and counted. A
 ``dac_msgs/msg/EpisodeSummary`` on the same namespace, when present, gives the
 episode's target and success; otherwise success means the last step was a
@@ -298,7 +300,8 @@ def read_bag(path: Path | str) -> BagContents:
             bag=path, topic=topic, episode_id=episode_id, task=str(last.task),
             observations=observations, actions=actions, next_observations=next_observations,
             rewards=np.array([m.reward for m in msgs], dtype=np.float32),
-            terminated=bool(last.terminated), truncated=bool(last.truncated) and not bool(last.terminated),
+            # Ended without either flag (stopped by an operator, with a summary): a cut, not a terminal state.
+            terminated=bool(last.terminated), truncated=not bool(last.terminated),
             success=bool(summary.success) if summary is not None else bool(last.terminated),
             target=int(summary.target) if summary is not None else -1,
             metadata=metadata))

@@ -112,6 +112,7 @@ class TeleopMapper:
     def __post_init__(self) -> None:
         self._rotation = rotation_from_rpy(*self.config.device_to_robot_rpy)
         self._last_time: float | None = None       # stamp of the last accepted sample
+        self._last_received: float | None = None   # arrival time of the last accepted sample
         self._last_raw: np.ndarray | None = None   # (3,) last accepted raw position
         self._filtered: np.ndarray | None = None   # (3,) low-pass-filtered position
         self._anchor: np.ndarray | None = None     # (3,) filtered position motion is measured from
@@ -121,11 +122,17 @@ class TeleopMapper:
     def clutch_held(self) -> bool:
         return self._clutch
 
-    def add_pose(self, t: float, position: np.ndarray, quaternion: np.ndarray) -> Rejection | None:
+    def add_pose(self, t: float, position: np.ndarray, quaternion: np.ndarray,
+                 received_at: float | None = None) -> Rejection | None:
         """Feed one controller sample: position (3,) in m, quaternion (4,) as x, y, z, w.
 
-        Returns None if accepted, else the reason it was rejected.
+        ``t`` is the sample's own timestamp (ordering and filtering use it);
+        ``received_at``, if given, is when it arrived on the clock that
+        :meth:`tick` is called with (staleness uses it), so that a device whose
+        clock differs from the robot's still works. Returns None if accepted,
+        else the reason it was rejected.
         """
+        received = t if received_at is None else received_at
         position = np.asarray(position, dtype=np.float64).reshape(3)
         quaternion = np.asarray(quaternion, dtype=np.float64).reshape(4)
         reason = self._validate(t, position, quaternion)
@@ -138,7 +145,7 @@ class TeleopMapper:
                 self._anchor = None
                 self._last_time = t
             return reason
-        resumed = self._last_time is not None and t - self._last_time > self.config.stale_timeout
+        resumed = self._last_received is not None and received - self._last_received > self.config.stale_timeout
         if self._filtered is None or self._last_time is None or resumed:
             # First sample, or the stream resumed after going stale: start afresh here so
             # that whatever happened during the gap does not move the arm.
@@ -151,6 +158,7 @@ class TeleopMapper:
             self._filtered = self._filtered + alpha * (position - self._filtered)
         self._last_raw = position
         self._last_time = t
+        self._last_received = received
         if self._anchor is None:
             self._anchor = self._filtered.copy()
         return None
@@ -172,12 +180,16 @@ class TeleopMapper:
             self._anchor = None if self._filtered is None else self._filtered.copy()
         self._clutch = bool(held)
 
+    def is_stale(self, now: float) -> bool:
+        """True if no accepted sample arrived within ``stale_timeout`` before ``now`` (or none ever)."""
+        return self._last_received is None or now - self._last_received > self.config.stale_timeout
+
     def tick(self, now: float) -> tuple[np.ndarray, TickStatus]:
         """Displacement (3,) in m, robot frame, for the control tick at time ``now``, and why."""
         zero = np.zeros(3)
-        if self._filtered is None or self._last_time is None:
+        if self._filtered is None or self._last_received is None:
             return zero, TickStatus.NO_STREAM
-        if now - self._last_time > self.config.stale_timeout:
+        if now - self._last_received > self.config.stale_timeout:
             return zero, TickStatus.STALE
         if not self._clutch:
             self._anchor = self._filtered.copy()

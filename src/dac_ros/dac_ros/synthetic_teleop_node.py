@@ -1,0 +1,99 @@
+"""``synthetic_teleop``: a stand-in for a person with a VR controller, for demos and tests.
+
+Run: ``ros2 run dac_ros synthetic_teleop --ros-args -p seed:=3``.
+
+Reads the simulator's ``transition`` topic (what the operator "sees": block
+positions relative to the gripper and the task's target) and publishes what a
+real device would, at ``rate`` Hz (90 by default):
+    ``controller_pose``   geometry_msgs/PoseStamped (frame ``vr_world``)
+    ``controller_clutch`` std_msgs/Bool
+The behaviour (curved varied paths, hesitations, detours, tremor, re-clutching)
+is dac_ros.synthetic_operator's. It talks only through those topics, so the
+recorder cannot tell it from a device; it is not the scripted expert.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
+
+from dac_ros.ros_params import Param, declare_all
+from dac_ros.synthetic_operator import OperatorConfig, SyntheticOperator
+
+PARAMS = [
+    Param("task", "KukaReach-v0", "Task the operator solves (KukaReach-v0 or KukaPushNext-v0)."),
+    Param("seed", 0, "Seed of the operator's behaviour."),
+    Param("rate", 90.0, "Publishing rate of the pose stream and clutch (Hz)."),
+    Param("pose_topic", "controller_pose", "Pose topic to publish (geometry_msgs/PoseStamped)."),
+    Param("clutch_topic", "controller_clutch", "Clutch topic to publish (std_msgs/Bool)."),
+    Param("scale", 1.0, "The recorder's scale (robot metres per controller metre)."),
+    Param("device_to_robot_rpy", [0.0, 0.0, 0.0], "The recorder's controller-to-robot rotation (rad)."),
+    Param("speed_min", 0.10, "Slowest hand speed of a move (m/s)."),
+    Param("speed_max", 0.22, "Fastest hand speed of a move (m/s)."),
+    Param("detour_probability", 0.15, "Chance per episode of first heading toward a wrong block."),
+    Param("hesitation_probability", 0.25, "Chance that a move pauses once midway."),
+]
+
+
+class SyntheticTeleop(Node):
+    def __init__(self) -> None:
+        super().__init__("synthetic_teleop")
+        from dac_msgs.msg import Transition
+        from geometry_msgs.msg import PoseStamped
+        from std_msgs.msg import Bool
+
+        self._pose_type, self._bool_type = PoseStamped, Bool
+        p = declare_all(self, PARAMS)
+        if not p["rate"] > 0:
+            raise ValueError(f"parameter rate must be > 0, not {p['rate']}")
+        config = OperatorConfig(scale=p["scale"], device_to_robot_rpy=tuple(p["device_to_robot_rpy"]),
+                                speed_range=(p["speed_min"], p["speed_max"]),
+                                detour_probability=p["detour_probability"],
+                                hesitation_probability=p["hesitation_probability"])
+        self.operator = SyntheticOperator(task=p["task"], seed=p["seed"], config=config)
+        self.pose_pub = self.create_publisher(PoseStamped, p["pose_topic"], qos_profile_sensor_data)
+        self.clutch_pub = self.create_publisher(Bool, p["clutch_topic"], QoSProfile(
+            depth=10, reliability=QoSReliabilityPolicy.RELIABLE))
+        self.create_subscription(Transition, "transition", self.on_transition,
+                                 QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE))
+        self.create_timer(1.0 / p["rate"], self.on_timer)
+        self.get_logger().info(f"synthetic operator for {p['task']} (seed {p['seed']}) at {p['rate']:g} Hz")
+
+    def on_transition(self, msg) -> None:
+        if msg.terminated or msg.truncated:
+            return  # the next episode's first observation will come
+        self.operator.observe(np.asarray(msg.next_observation, dtype=np.float64), int(msg.episode_id),
+                              time.monotonic())
+
+    def on_timer(self) -> None:
+        position, quaternion, clutch = self.operator.sample(time.monotonic())
+        msg = self._pose_type()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = "vr_world"
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in position)
+        (msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z,
+         msg.pose.orientation.w) = (float(v) for v in quaternion)
+        self.pose_pub.publish(msg)
+        self.clutch_pub.publish(self._bool_type(data=bool(clutch)))
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SyntheticTeleop()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,328 @@
+"""``dac_train``: train DAC (or a variant, TD3 or BC) in-process, without ROS transport.
+
+    ros2 run dac_ros dac_train                      # Kuka-Reach, 20 scripted demos, DAC, runs/<timestamp>
+    ros2 run dac_ros dac_train --algo gail --seed 1 --steps 30000
+    ros2 run dac_ros dac_train --task Pendulum-v1 --algo td3
+    ros2 run dac_ros dac_train --resume runs/20250101-120000-KukaReach-v0-dac-s0 --steps 40000
+
+A run directory holds ``config.json`` (the resolved settings), ``metrics.jsonl``
+(one JSON object per training episode and per evaluation), ``curve.png`` (the
+evaluation curve), and ``checkpoints/latest.pt`` (agent, optimisers, buffers,
+counters; tensors and plain containers only, loadable with
+``torch.load(..., weights_only=True)``). Ctrl-C saves a checkpoint and exits 0.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+KUKA_PREFIX = "Kuka"
+TOY_TASK = "point-reach"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from dac_ros.core.config import VARIANT_HELP
+
+    p = argparse.ArgumentParser(prog="dac_train", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    task = p.add_argument_group("task and demonstrations")
+    task.add_argument("--task", default="KukaReach-v0",
+                      help="KukaReach-v0 / KukaPushNext-v0 (dac_kuka_sim), 'point-reach' (a toy task), "
+                           "or any gymnasium id (e.g. Pendulum-v1, Hopper-v5; actions rescaled to [-1, 1])")
+    task.add_argument("--env-kwargs", default="{}", help="JSON object of keyword arguments for the environment")
+    task.add_argument("--demos", type=int, default=20, help="number of demonstration episodes")
+    task.add_argument("--demo-source", default="scripted",
+                      help="'scripted' (the task's scripted expert) or a file of episodes saved with "
+                           "torch.save (a list of dicts with observations/actions/next_observations/"
+                           "terminated/truncated)")
+    task.add_argument("--demo-noise", type=float, default=None,
+                      help="action noise of the scripted expert (default: the simulator's)")
+    task.add_argument("--demo-seed", type=int, default=None, help="seed of the demonstrations (default: --seed)")
+    task.add_argument("--subsampling", type=int, default=None,
+                      help="keep every N-th expert step (default: 1 for the Kuka and toy tasks, as the paper "
+                           "did for Kuka; 20 otherwise, the paper's MuJoCo setting)")
+
+    algo = p.add_argument_group("algorithm")
+    algo.add_argument("--algo", default="dac", choices=sorted(VARIANT_HELP),
+                      help="; ".join(f"{k}: {v}" for k, v in VARIANT_HELP.items()))
+    algo.add_argument("--seed", type=int, default=0, help="seed of the agent and the training episodes")
+    algo.add_argument("--normalize-obs", action="store_true",
+                      help="standardise observations with the expert's statistics")
+    algo.add_argument("--schedule", choices=["episode", "step"], default="episode",
+                      help="updates after each episode (paper) or per environment step")
+    algo.add_argument("--updates-per-step", type=float, default=1.0, help="updates per env step (--schedule step)")
+    algo.add_argument("--start-steps", type=int, default=1000, help="random-action warm-up steps")
+    algo.add_argument("--disc-lr", type=float, default=1e-3, help="discriminator learning rate")
+    algo.add_argument("--disc-hidden", default="100,100", help="discriminator hidden sizes, comma separated")
+    algo.add_argument("--gradient-penalty", type=float, default=10.0, help="gradient-penalty weight lambda")
+    algo.add_argument("--hidden", default="400,300", help="actor and critic hidden sizes, comma separated")
+
+    run = p.add_argument_group("run")
+    run.add_argument("--steps", type=int, default=None,
+                     help="environment steps to train for (BC: gradient steps); default 20000, or the "
+                          "resumed run's")
+    run.add_argument("--eval-every", type=int, default=1000, help="env steps between evaluations")
+    run.add_argument("--dense-eval-every", type=int, default=250, help="env steps between early evaluations")
+    run.add_argument("--dense-eval-until", type=int, default=5000, help="evaluate densely until this step")
+    run.add_argument("--eval-episodes", type=int, default=50, help="episodes per evaluation (no exploration)")
+    run.add_argument("--run-dir", default=None, help="run directory (default runs/<timestamp>-<task>-<algo>-s<seed>)")
+    run.add_argument("--resume", default=None, metavar="RUN_DIR",
+                     help="continue the run in RUN_DIR from its latest checkpoint (its settings are kept)")
+    run.add_argument("--checkpoint-every", type=int, default=5000, help="env steps between checkpoints")
+    run.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+# --------------------------------------------------------------------- tasks
+def make_env(task: str, env_kwargs: dict[str, Any]) -> Any:
+    """An environment whose actions are in ``[-1, 1]``."""
+    if task == TOY_TASK:
+        from dac_ros.core.toy import PointReach
+
+        return PointReach(**env_kwargs)
+    import gymnasium as gym
+
+    if task.startswith(KUKA_PREFIX):
+        try:
+            import dac_kuka_sim  # noqa: F401  (registers the tasks)
+        except ImportError as exc:
+            raise SystemExit(f"dac_train: task {task} needs the dac_kuka_sim package ({exc})") from exc
+        return gym.make(f"dac_kuka_sim/{task}", **env_kwargs)
+    env = gym.make(task, **env_kwargs)
+    low, high = env.action_space.low, env.action_space.high
+    if (low != -1).any() or (high != 1).any():
+        env = gym.wrappers.RescaleAction(env, -1.0, 1.0)
+    return env
+
+
+def load_demonstrations(task: str, source: str, count: int, noise: float | None, seed: int,
+                        env_kwargs: dict[str, Any]) -> list:
+    """Demonstrations as core :class:`~dac_ros.core.episodes.Episode` objects."""
+    from dac_ros.core.episodes import Episode
+
+    if source != "scripted":
+        import torch
+
+        episodes = torch.load(source, weights_only=True)
+        return [Episode.from_dict({k: (v.numpy() if hasattr(v, "numpy") else v) for k, v in d.items()})
+                for d in episodes[:count]]
+    if task == TOY_TASK:
+        from dac_ros.core.toy import point_reach_demonstrations
+
+        kwargs = {} if noise is None else {"noise": noise}
+        return point_reach_demonstrations(count, seed=seed, **kwargs, **env_kwargs)
+    if task.startswith(KUKA_PREFIX):
+        from dac_kuka_sim.experts import collect_demonstrations
+
+        kwargs = {} if noise is None else {"noise": noise}
+        return [Episode.from_dict(d) for d in collect_demonstrations(task, count, seed=seed, **kwargs,
+                                                                         **env_kwargs)]
+    raise SystemExit(f"dac_train: no scripted expert for {task}; pass --demo-source FILE or --algo td3")
+
+
+def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The run's settings as plain JSON (what config.json stores)."""
+    from dac_ros.core.config import VARIANTS, AgentConfig, BCConfig, DiscriminatorConfig, TD3Config, variant
+    from dac_ros.core.training import LoopConfig
+
+    hidden = tuple(int(h) for h in args.hidden.split(","))
+    subsampling = args.subsampling
+    if subsampling is None:
+        subsampling = 1 if (args.task.startswith(KUKA_PREFIX) or args.task == TOY_TASK) else 20
+    settings: dict[str, Any] = {
+        "task": args.task, "env_kwargs": json.loads(args.env_kwargs), "algo": args.algo, "seed": args.seed,
+        "demos": {"count": args.demos, "source": args.demo_source, "noise": args.demo_noise,
+                  "seed": args.seed if args.demo_seed is None else args.demo_seed, "subsampling": subsampling},
+        "loop": LoopConfig(total_steps=20_000 if args.steps is None else args.steps, eval_every=args.eval_every,
+                           dense_eval_every=args.dense_eval_every, dense_eval_until=args.dense_eval_until,
+                           eval_episodes=args.eval_episodes, train_seed=args.seed * 100_003).__dict__,
+        "checkpoint_every": args.checkpoint_every,
+    }
+    if args.algo == "bc":
+        settings["bc"] = BCConfig(hidden=hidden, normalize_observations=args.normalize_obs).__dict__
+    else:
+        assert args.algo in VARIANTS
+        base = AgentConfig(subsampling=subsampling, normalize_observations=args.normalize_obs,
+                           start_steps=args.start_steps, schedule=args.schedule,
+                           updates_per_step=args.updates_per_step,
+                           td3=TD3Config(actor_hidden=hidden, critic_hidden=hidden),
+                           discriminator=DiscriminatorConfig(
+                               hidden=tuple(int(h) for h in args.disc_hidden.split(",")), lr=args.disc_lr,
+                               gradient_penalty=args.gradient_penalty))
+        settings["agent"] = variant(args.algo, base).to_dict()
+    return settings
+
+
+# ------------------------------------------------------------------- the run
+class Run:
+    """A run directory: settings, metrics, checkpoints, the learning curve."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.checkpoints = path / "checkpoints"
+        self.checkpoints.mkdir(parents=True, exist_ok=True)
+        self.metrics = path / "metrics.jsonl"
+
+    def log(self, kind: str, row: dict[str, Any]) -> None:
+        with self.metrics.open("a") as f:
+            f.write(json.dumps({"kind": kind, "time": round(time.time(), 3), **row}) + "\n")
+
+    def evaluations(self) -> list[dict[str, Any]]:
+        if not self.metrics.exists():
+            return []
+        rows = [json.loads(line) for line in self.metrics.read_text().splitlines() if line.strip()]
+        return [r for r in rows if r["kind"] == "eval"]
+
+    def save(self, agent: Any, name: str = "latest.pt") -> Path:
+        import torch
+
+        target = self.checkpoints / name
+        tmp = target.with_suffix(".tmp")
+        torch.save(agent.state_dict(include_replay=True), tmp)
+        tmp.replace(target)
+        return target
+
+    def plot(self, title: str) -> None:
+        from dac_ros.plotting import plot_learning_curve
+
+        rows = self.evaluations()
+        if rows:
+            x_key = "bc_steps" if "bc_steps" in rows[0] else "env_steps"
+            plot_learning_curve(rows, self.path / "curve.png", title, x_key=x_key)
+
+
+def default_run_dir(settings: dict[str, Any]) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{stamp}-{settings['task']}-{settings['algo']}-s{settings['seed']}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``dac_train``; returns the exit status (0 on Ctrl-C, after a checkpoint)."""
+    try:
+        args = build_parser().parse_args(argv)
+        return _train(args)
+    except KeyboardInterrupt:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not break the checkpoint
+        agent, run = _STATE.get("agent"), _STATE.get("run")
+        if agent is not None and run is not None:
+            path = run.save(agent)
+            try:
+                run.plot(_STATE.get("title", ""))
+            except Exception:  # noqa: BLE001 - the checkpoint matters, the picture does not
+                pass
+            print(f"\ndac_train: interrupted; checkpoint saved to {path}", file=sys.stderr)
+        else:
+            print("\ndac_train: interrupted before training started", file=sys.stderr)
+        return 0
+
+
+_STATE: dict[str, Any] = {}
+
+
+def _train(args: argparse.Namespace) -> int:
+    import torch
+
+    from dac_ros.core.agent import DACAgent
+    from dac_ros.core.bc import BCAgent
+    from dac_ros.core.config import AgentConfig, BCConfig
+    from dac_ros.core.training import LoopConfig, TrainingLoop, train_bc
+
+    torch.set_num_threads(max(1, args.threads))
+    checkpoint = None
+    if args.resume:
+        run = Run(Path(args.resume))
+        settings = json.loads((run.path / "config.json").read_text())
+        if args.steps is not None:
+            settings["loop"]["total_steps"] = args.steps
+        checkpoint = torch.load(run.checkpoints / "latest.pt", weights_only=True)
+    else:
+        settings = resolve_settings(args)
+        run = Run(Path(args.run_dir) if args.run_dir else default_run_dir(settings))
+    (run.path / "config.json").write_text(json.dumps(settings, indent=2, sort_keys=True) + "\n")
+    title = f"{settings['task']} {settings['algo']} seed {settings['seed']}"
+    _STATE.update(run=run, title=title)
+    print(f"dac_train: run directory {run.path}", file=sys.stderr)
+
+    loop_cfg = LoopConfig(**settings["loop"])
+    env_kwargs = settings["env_kwargs"]
+    eval_env = make_env(settings["task"], env_kwargs)
+    demos_cfg = settings["demos"]
+    obs_dim = int(eval_env.observation_space.shape[0]) if hasattr(eval_env, "observation_space") \
+        else int(eval_env.obs_dim)
+    act_dim = int(eval_env.action_space.shape[0]) if hasattr(eval_env, "action_space") else int(eval_env.act_dim)
+
+    algo = settings["algo"]
+    needs_demos = algo != "td3" and checkpoint is None
+    demos = load_demonstrations(settings["task"], demos_cfg["source"], demos_cfg["count"], demos_cfg["noise"],
+                                demos_cfg["seed"], env_kwargs) if needs_demos else None
+    if demos:
+        lengths = [len(d) for d in demos]
+        success = sum(bool(d.metadata.get("success", d.terminated)) for d in demos)
+        print(f"dac_train: {len(demos)} demonstrations, {sum(lengths)} steps (mean length "
+              f"{sum(lengths) / len(lengths):.1f}), {success} successful", file=sys.stderr)
+
+    progress = _progress_bar(loop_cfg.total_steps, disabled=args.no_progress)
+    last_eval: dict[str, Any] = {}
+
+    def on_eval(row: dict[str, Any]) -> None:
+        last_eval.update(row)
+        run.log("eval", row)
+        progress.set_postfix(success=f"{row['success_rate']:.2f}", ret=f"{row['mean_return']:.1f}")
+
+    if algo == "bc":
+        agent = BCAgent.from_state_dict(checkpoint) if checkpoint is not None else BCAgent(
+            obs_dim, act_dim, BCConfig(**_tuple_fields(settings["bc"])), demos,
+            subsampling=demos_cfg["subsampling"], seed=settings["seed"])
+        _STATE["agent"] = agent
+        progress.update(agent.steps)
+        train_bc(agent, eval_env, loop_cfg, on_eval=on_eval,
+                 on_progress=lambda n: progress.update(n - progress.n))
+    else:
+        if checkpoint is not None:
+            agent = DACAgent.from_state_dict(checkpoint)
+            agent.end_episode()  # the episode in progress at the checkpoint is not continued
+        else:
+            agent = DACAgent(obs_dim, act_dim, AgentConfig.from_dict(settings["agent"]), demos, settings["seed"])
+        _STATE["agent"] = agent
+        env = make_env(settings["task"], env_kwargs)
+        progress.update(agent.env_steps)
+        next_checkpoint = [(agent.env_steps // settings["checkpoint_every"] + 1) * settings["checkpoint_every"]]
+
+        def on_episode(row: dict[str, Any]) -> None:
+            run.log("episode", row)
+            if "logit_spread" in row:
+                progress.set_postfix(success=f"{last_eval.get('success_rate', 0):.2f}",
+                                     spread=f"{row['logit_spread']:.2f}", q=f"{row.get('q', 0):.1f}")
+            if agent.env_steps >= next_checkpoint[0]:
+                run.save(agent)
+                run.plot(title)
+                next_checkpoint[0] += settings["checkpoint_every"]
+
+        TrainingLoop(agent, env, eval_env, loop_cfg, on_episode=on_episode, on_eval=on_eval,
+                     on_progress=lambda n: progress.update(n - progress.n)).run()
+    progress.close()
+    path = run.save(agent)
+    run.plot(title)
+    final = f"success {last_eval['success_rate']:.2f}, return {last_eval['mean_return']:.2f}" if last_eval else ""
+    print(f"dac_train: done; {final}; checkpoint {path}", file=sys.stderr)
+    return 0
+
+
+def _tuple_fields(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+
+
+def _progress_bar(total: int, disabled: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="step", dynamic_ncols=True, disable=disabled, desc="env steps")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
