@@ -22,6 +22,10 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "dac_train = dac_ros.train_cli:main",
+            "dac_bag = dac_ros.bag_cli:main",
+            "demo_recorder = dac_ros.demo_recorder_node:main",
+            "synthetic_teleop = dac_ros.synthetic_teleop_node:main",
         ],
     },
 )

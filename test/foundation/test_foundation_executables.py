@@ -15,8 +15,16 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-# Extra arguments an executable needs to start in a test, e.g. a scratch run directory.
-START_ARGS: dict[tuple[str, str], list[str]] = {}
+# Extra arguments an executable needs to start in a test ("{tmp}" is a scratch directory).
+START_ARGS: dict[tuple[str, str], list[str]] = {
+    ("dac_ros", "demo_recorder"): ["--ros-args", "-p", "output_dir:={tmp}"],
+    ("dac_ros", "dac_train"): ["--run-dir", "{tmp}/run"],
+}
+# Command-line tools that do one job and exit rather than run until stopped:
+# each must succeed with these arguments instead of waiting for SIGINT.
+ONE_SHOT_TOOLS: dict[tuple[str, str], list[str]] = {
+    ("dac_ros", "dac_bag"): ["--help"],
+}
 
 
 def ament_python_packages() -> list[Path]:
@@ -40,6 +48,7 @@ def declared_console_scripts(package_dir: Path) -> list[str]:
 
 
 DECLARED = [(pkg.name, exe) for pkg in ament_python_packages() for exe in declared_console_scripts(pkg)]
+LONG_RUNNING = [key for key in DECLARED if key not in ONE_SHOT_TOOLS]
 
 
 def test_packages_are_discovered():
@@ -49,6 +58,19 @@ def test_packages_are_discovered():
 
 def test_some_executables_are_declared():
     assert DECLARED, "no console_scripts found in any ament_python package"
+    assert set(ONE_SHOT_TOOLS) <= set(DECLARED) and set(START_ARGS) <= set(DECLARED), "stale entries here"
+
+
+@pytest.mark.parametrize(("package", "executable"), list(ONE_SHOT_TOOLS), ids=[f"{p}/{e}" for p, e in ONE_SHOT_TOOLS])
+def test_command_line_tool_runs_and_exits_zero(package, executable):
+    import subprocess
+
+    from ros_harness import ROS2RUN
+
+    result = subprocess.run([str(ROS2RUN), package, executable, *ONE_SHOT_TOOLS[(package, executable)]],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert result.stdout.strip(), "printed nothing"
 
 
 @pytest.mark.parametrize(("package", "executable"), DECLARED, ids=[f"{p}/{e}" for p, e in DECLARED])
@@ -63,7 +85,7 @@ def test_executable_is_where_ros2_run_looks(package, executable):
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize(("package", "executable"), DECLARED, ids=[f"{p}/{e}" for p, e in DECLARED])
+@pytest.mark.parametrize(("package", "executable"), LONG_RUNNING, ids=[f"{p}/{e}" for p, e in LONG_RUNNING])
 def test_executable_starts_and_stops_cleanly_on_sigint(package, executable, node_process, ros_client, tmp_path):
     before = set(ros_client.node.get_node_names_and_namespaces())
     args = [arg.replace("{tmp}", str(tmp_path)) for arg in START_ARGS.get((package, executable), [])]

@@ -1,0 +1,124 @@
+"""demo_recorder in its own process: commands from a pose stream, bad input, and the watchdog.
+
+No simulator is needed: the recorder publishes a command every control tick
+whether or not it is recording.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def recorder(node_process, ros_client, tmp_path):
+    from geometry_msgs.msg import PoseStamped, TwistStamped
+    from rclpy.qos import QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
+    from std_msgs.msg import Bool
+
+    proc = node_process("dac_ros", "demo_recorder", "--ros-args", "-p", f"output_dir:={tmp_path}",
+                        "-p", "control_rate:=20.0", "-p", "smoothing_tau:=0.0", "-p", "deadband:=0.0",
+                        "-p", "auto_start:=false")
+    node = ros_client.node
+    commands: list[tuple[float, np.ndarray]] = []
+
+    def on_cmd(msg):
+        commands.append((time.monotonic(), np.array([msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z])))
+
+    reliable = QoSProfile(depth=50, reliability=QoSReliabilityPolicy.RELIABLE)
+    node.create_subscription(TwistStamped, "delta_twist_cmds", on_cmd, reliable)
+    pose_pub = node.create_publisher(PoseStamped, "controller_pose", qos_profile_sensor_data)
+    clutch_pub = node.create_publisher(Bool, "controller_clutch", QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE))
+    assert ros_client.spin_until(lambda: pose_pub.get_subscription_count() > 0 and clutch_pub.get_subscription_count() > 0
+                                 and commands, timeout=40), proc.log()
+
+    class Rig:
+        pass
+
+    rig = Rig()
+    rig.proc, rig.commands = proc, commands
+
+    def send(x: float, q=(0.0, 0.0, 0.0, 1.0), stamp: float | None = None):
+        msg = PoseStamped()
+        t = time.time() if stamp is None else stamp
+        msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), int((t % 1) * 1e9)
+        msg.pose.position.x = float(x)
+        msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z, msg.pose.orientation.w = map(float, q)
+        pose_pub.publish(msg)
+
+    def clutch(held: bool):
+        for _ in range(3):
+            clutch_pub.publish(Bool(data=held))
+            ros_client.spin_for(0.02)
+
+    def stream(duration: float, start_x: float, speed: float, rate: float = 90.0, **kw):
+        """Publish a pose stream moving along x; returns the final x."""
+        t0 = time.monotonic()
+        x = start_x
+        while time.monotonic() - t0 < duration:
+            x = start_x + speed * (time.monotonic() - t0)
+            send(x, **kw)
+            ros_client.spin_for(1.0 / rate)
+        return x
+
+    rig.send, rig.clutch, rig.stream, rig.client = send, clutch, stream, ros_client
+    yield rig
+    assert proc.stop() == 0, proc.log()
+
+
+def moving(commands, since: float) -> list[np.ndarray]:
+    return [v for t, v in commands if t >= since and np.linalg.norm(v) > 1e-9]
+
+
+def test_clutched_motion_becomes_commands_and_released_motion_does_not(recorder):
+    recorder.clutch(False)
+    t0 = time.monotonic()
+    recorder.stream(0.6, 0.0, 0.1)
+    assert moving(recorder.commands, t0) == []
+    recorder.clutch(True)
+    t1 = time.monotonic()
+    recorder.stream(1.0, 0.06, 0.1)
+    sent = moving(recorder.commands, t1)
+    assert len(sent) >= 5
+    # 0.1 m/s along device x maps (identity rotation, scale 1) to about 0.1 m/s robot x.
+    median = np.median(np.array(sent), axis=0)
+    assert 0.05 < median[0] < 0.2 and abs(median[1]) < 1e-6 and abs(median[2]) < 1e-6
+
+
+@pytest.mark.parametrize("bad", ["nan", "inf", "quaternion", "backwards", "jump"])
+def test_bad_samples_never_reach_the_robot(recorder, bad):
+    recorder.clutch(True)
+    recorder.stream(0.4, 0.0, 0.0)           # a still hand: zero commands
+    t0 = time.monotonic()
+    for i in range(30):
+        if bad == "nan":
+            recorder.send(math.nan)
+        elif bad == "inf":
+            recorder.send(math.inf)
+        elif bad == "quaternion":
+            recorder.send(0.05, q=(0.0, 0.0, 0.0, 2.0))
+        elif bad == "backwards":
+            recorder.send(0.05, stamp=time.time() - 10.0)
+        elif bad == "jump":
+            recorder.send(1.0 + 0.5 * (i % 2))  # alternating big jumps: tracking loss every sample
+        recorder.client.spin_for(1 / 90)
+    recorder.client.spin_for(0.2)
+    assert moving(recorder.commands, t0) == [], f"bad input ({bad}) moved the arm"
+    assert recorder.proc.alive()
+    assert "rejected a controller pose" in recorder.proc.log()
+
+
+def test_watchdog_zeroes_the_command_within_100_ms_of_the_stream_stopping(recorder):
+    recorder.clutch(True)
+    recorder.stream(1.0, 0.0, 0.15)
+    stopped = time.monotonic()
+    assert moving(recorder.commands, stopped - 0.3), "the stream should have been moving the arm"
+    recorder.client.spin_for(0.5)
+    after = [(t, v) for t, v in recorder.commands if t >= stopped]
+    first_zero = next(t for t, v in after if np.linalg.norm(v) < 1e-9)
+    assert first_zero - stopped < 0.1, f"first zero command {1000 * (first_zero - stopped):.0f} ms after the stop"
+    assert all(np.linalg.norm(v) < 1e-9 for t, v in after if t > first_zero)
