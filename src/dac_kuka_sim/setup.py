@@ -22,6 +22,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "kuka_sim = dac_kuka_sim.kuka_sim_node:main",
         ],
     },
 )

@@ -35,7 +35,7 @@ import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 
 from dac_ros.bags import EpisodeBagWriter, next_episode_index, safe_name
@@ -69,6 +69,7 @@ PARAMS = [
 ]
 
 RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+POSE_QOS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.BEST_EFFORT)
 TRANSITIONS_QOS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
 WATCHDOG_PERIOD_S = 0.01
 
@@ -114,6 +115,7 @@ class DemoRecorder(Node):
         self.ending: dict | None = None      # set when the last transition arrived, waiting for the summary
         self.completed = 0
         self.reset_pending = False
+        self.held_transitions: list[bytes] = []  # arrived while a reset was pending
         self.rejected_at_start = dict(self.mapper.rejected)
         self.last_command_nonzero = False
 
@@ -122,8 +124,9 @@ class DemoRecorder(Node):
             ("pose", p["pose_topic"]), ("clutch", p["clutch_topic"]), ("cmd", "delta_twist_cmds"),
             ("transition", "transition"), ("summary", "episode_summary"))}
         self.cmd_pub = self.create_publisher(TwistStamped, "delta_twist_cmds", RELIABLE)
-        # Sensor-data QoS (best effort) matches both reliable and best-effort device publishers.
-        self.create_subscription(PoseStamped, p["pose_topic"], self.on_pose, qos_profile_sensor_data, raw=True)
+        # Best effort matches both reliable and best-effort device publishers; the depth
+        # absorbs bursts of a 120 Hz stream while a bag write or a reset is under way.
+        self.create_subscription(PoseStamped, p["pose_topic"], self.on_pose, POSE_QOS, raw=True)
         self.create_subscription(Bool, p["clutch_topic"], self.on_clutch, RELIABLE, raw=True)
         self.create_subscription(Transition, "transition", self.on_transition, TRANSITIONS_QOS, raw=True)
         self.create_subscription(EpisodeSummary, "episode_summary", self.on_summary, RELIABLE, raw=True)
@@ -184,6 +187,10 @@ class DemoRecorder(Node):
     # ------------------------------------------------------------------ simulator output
 
     def on_transition(self, data: bytes) -> None:
+        if self.reset_pending:
+            # The new episode's first steps can overtake the reset's response: hold them.
+            self.held_transitions.append(data)
+            return
         if self.writer is None or self.ending is not None:
             return
         msg = deserialize_message(data, self._types["Transition"])
@@ -235,6 +242,7 @@ class DemoRecorder(Node):
 
     def on_reset_done(self, future) -> None:
         self.reset_pending = False
+        held, self.held_transitions = self.held_transitions, []
         response = future.result()
         if response is None or not response.success:
             self.get_logger().error(f"reset_episode failed: {getattr(response, 'message', 'no response')}")
@@ -248,6 +256,8 @@ class DemoRecorder(Node):
         self.ending = None
         self.rejected_at_start = dict(self.mapper.rejected)
         self.get_logger().info(f"recording {name}: simulator episode {self.episode_id}, target {self.episode_target}")
+        for data in held:
+            self.on_transition(data)
 
     def finish_episode(self, ended_by: str | None = None) -> None:
         """Close the current episode's bag with its metadata."""

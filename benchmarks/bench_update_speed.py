@@ -1,0 +1,126 @@
+"""Full DAC updates per second against Stable-Baselines3 TD3's ``train()``, side by side.
+
+One "full DAC update" is one discriminator step (GAN loss + gradient penalty) plus one
+TD3 step (twin critics, the delayed actor every second step, target updates), with the
+reward of the TD3 batch recomputed by the discriminator. SB3's ``TD3.train()`` does the
+TD3 step alone. Same 400-300 networks, batch 100, policy delay 2, one CPU thread,
+Kuka-Reach dimensions (39-dim observation, 3-dim action); buffers pre-filled with random
+transitions. The three are timed in turns, ``--repeats`` times, and medians reported.
+
+    python benchmarks/bench_update_speed.py [--updates 200] [--repeats 7]
+Needs requirements/bench.txt (stable-baselines3).
+"""
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from report import markdown_table, write_section  # noqa: E402
+
+from dac_ros.core import AgentConfig, DACAgent, Episode, variant  # noqa: E402
+
+OBS_DIM, ACT_DIM = 39, 3
+
+
+def random_episode(rng: np.random.Generator, steps: int) -> Episode:
+    obs = rng.normal(size=(steps + 1, OBS_DIM)).astype(np.float32)
+    return Episode(obs[:-1], rng.uniform(-1, 1, (steps, ACT_DIM)), obs[1:], terminated=bool(rng.random() < 0.5),
+                   truncated=False, rewards=rng.normal(size=steps))
+
+
+def our_agent(name: str, rng: np.random.Generator, fill: int) -> DACAgent:
+    demos = [random_episode(rng, 10) for _ in range(20)]
+    agent = DACAgent(OBS_DIM, ACT_DIM, variant(name, AgentConfig(subsampling=1)),
+                     demos if name != "td3" else None, seed=0)
+    while len(agent.replay) < fill:
+        agent.add_episode(random_episode(rng, 20))
+    return agent
+
+
+def sb3_model(rng: np.random.Generator, fill: int):
+    import gymnasium as gym
+    from stable_baselines3 import TD3
+    from stable_baselines3.common.logger import configure
+
+    class Shape(gym.Env):
+        observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)
+
+        def reset(self, seed=None, options=None):
+            return np.zeros(OBS_DIM, np.float32), {}
+
+        def step(self, action):
+            return np.zeros(OBS_DIM, np.float32), 0.0, False, False, {}
+
+    model = TD3("MlpPolicy", Shape(), learning_rate=1e-3, batch_size=100, policy_delay=2, tau=0.005, gamma=0.99,
+                target_policy_noise=0.2, target_noise_clip=0.5, learning_starts=0,
+                policy_kwargs=dict(net_arch=[400, 300]), device="cpu", seed=0)
+    model.set_logger(configure(None, [""]))
+    for _ in range(fill):
+        model.replay_buffer.add(rng.normal(size=(1, OBS_DIM)).astype(np.float32),
+                                rng.normal(size=(1, OBS_DIM)).astype(np.float32),
+                                rng.uniform(-1, 1, (1, ACT_DIM)).astype(np.float32), rng.normal(size=1),
+                                (rng.random(1) < 0.05).astype(np.float32), [{}])
+    model._current_progress_remaining = 1.0
+    return model
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--updates", type=int, default=200, help="updates per timed block")
+    parser.add_argument("--repeats", type=int, default=7, help="timed blocks per contestant")
+    parser.add_argument("--fill", type=int, default=10_000, help="transitions pre-filled in each buffer")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(0)
+    import stable_baselines3
+
+    contestants = {
+        "DAC full update (ours)": our_agent("dac", rng, args.fill),
+        "TD3 update alone (ours)": our_agent("td3", rng, args.fill),
+        "SB3 TD3.train()": sb3_model(rng, args.fill),
+    }
+
+    def run(name: str, n: int) -> None:
+        c = contestants[name]
+        if isinstance(c, DACAgent):
+            c.update(n)
+        else:
+            c.train(gradient_steps=n, batch_size=100)
+
+    for name in contestants:  # warm-up
+        run(name, 20)
+    rates: dict[str, list[float]] = {name: [] for name in contestants}
+    for _ in range(args.repeats):
+        for name in contestants:
+            start = time.perf_counter()
+            run(name, args.updates)
+            rates[name].append(args.updates / (time.perf_counter() - start))
+    medians = {name: statistics.median(r) for name, r in rates.items()}
+    sb3 = medians["SB3 TD3.train()"]
+    rows = [[name, f"{m:.1f}", f"{min(rates[name]):.1f}-{max(rates[name]):.1f}", f"{m / sb3:.2f}x"]
+            for name, m in medians.items()]
+    body = (f"Command: `python benchmarks/bench_update_speed.py --updates {args.updates} --repeats {args.repeats}`; "
+            f"torch {torch.__version__}, stable-baselines3 {stable_baselines3.__version__}, "
+            f"{torch.get_num_threads()} thread, Python {platform.python_version()}.\n\n"
+            "Actor and critics 400-300 ReLU, discriminator 100-100 tanh, batch 100 (discriminator: 100 policy + "
+            "100 expert + 100 interpolates), policy delay 2, observation 39, action 3. Blocks of "
+            f"{args.updates} updates, timed in turns, {args.repeats} blocks each.\n\n"
+            + markdown_table(["", "updates/s (median)", "range", "vs SB3 train()"], rows)
+            + f"\n\nRatio full DAC update / SB3 TD3 train(): **{medians['DAC full update (ours)'] / sb3:.2f}x** "
+              "(goal: at least 1.0x).")
+    write_section("update_speed", "Update speed: full DAC update vs SB3 TD3 train()", body,
+                  {"updates": args.updates, "repeats": args.repeats, "rates": rates, "medians": medians})
+    print(body)
+
+
+if __name__ == "__main__":
+    main()

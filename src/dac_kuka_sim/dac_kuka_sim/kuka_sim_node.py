@@ -1,0 +1,316 @@
+"""kuka_sim: the Kuka block-world simulator as a ROS 2 node (``ros2 run dac_kuka_sim kuka_sim``).
+
+All names are relative, so ``--ros-args -r __ns:=/sim0`` puts one simulator's
+topics under ``/sim0`` (``/clock`` excepted).
+
+Subscribed
+    ``cmd`` (geometry_msgs/TwistStamped, reliable, depth 10): tool displacement
+    command, MoveIt Servo's delta-twist convention: ``twist.linear`` = wanted
+    displacement / control period (m/s) in the world frame (``header.frame_id``
+    empty or ``frame_id``); angular is ignored (the tool is held pointing down).
+    Rejected, with a throttled warning and no step: non-finite values, another
+    frame, a component above ``reject_ratio`` x the maximum step. Components
+    above the maximum step are clipped.
+Published (reliable)
+    ``transition`` (dac_msgs/Transition): one per control step.
+    ``episode_summary`` (dac_msgs/EpisodeSummary): when an episode ends
+    (success, time limit, or a reset after at least one step).
+    ``ee_pose`` (geometry_msgs/PoseStamped): the tool point and orientation.
+    ``block_poses`` (geometry_msgs/PoseArray): the blocks, index order (red, green, blue).
+    ``joint_states`` (sensor_msgs/JointState): the 7 IIWA joints.
+    ``/clock`` (rosgraph_msgs/Clock): simulated time (control steps x control period).
+    ``camera/image_raw`` (sensor_msgs/Image, rgb8): only with ``publish_images``,
+    at ``image_rate`` Hz of simulated time.
+Served
+    ``reset_episode`` (dac_msgs/srv/ResetEpisode): end the episode, start a new
+    one (optionally another task, target, seed); the response carries the
+    first observation. An episode that has taken no step yet is replaced
+    without a summary and keeps its id.
+
+Modes (parameter ``mode``)
+    ``lockstep``: every accepted command makes exactly one control step and one
+    Transition, as fast as commands arrive (training).
+    ``realtime``: a control step every 1/control_hz s of wall time, applying the
+    latest accepted command, or zero displacement once it is older than
+    ``command_timeout`` s (teleoperation, deployment).
+
+After an episode ends, ``auto_reset`` (default true) starts the next one at
+once; with false, the node waits for ``reset_episode`` and drops commands
+meanwhile. Every episode's layout is seeded: by the request's seed, or by a
+seed drawn from the node's generator (parameter ``seed``), so each episode
+can be reproduced in-process with ``env.reset(seed=...)`` (the seed is logged).
+"""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+from dac_msgs.msg import EpisodeSummary, Transition
+from dac_msgs.srv import ResetEpisode
+from geometry_msgs.msg import PoseArray, PoseStamped, TwistStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import Image, JointState
+
+from . import conversions
+from .env import KukaBlockEnv
+from .layout import BLOCK_COLOURS, TASKS
+from .scene import JOINT_NAMES
+
+MODES = ("lockstep", "realtime")
+WARN_EVERY_S = 5.0
+
+
+@dataclass(frozen=True)
+class Parameters:
+    """The node's parameters (name, default, description): declared, then read once at start-up."""
+
+    task: str = "KukaReach-v0"
+    mode: str = "lockstep"
+    seed: int = 0
+    control_hz: float = 10.0
+    substeps: int = 24
+    max_step: float = 0.03
+    max_episode_steps: int = 0
+    command_timeout: float = 0.1
+    auto_reset: bool = True
+    reject_ratio: float = 10.0
+    frame_id: str = "world"
+    publish_images: bool = False
+    image_rate: float = 2.0
+    image_width: int = 320
+    image_height: int = 240
+    gui: bool = False
+
+
+DESCRIPTIONS = {
+    "task": f"Task: one of {', '.join(TASKS)}.",
+    "mode": "lockstep: one control step per received command (training); realtime: steps at control_hz "
+            "applying the latest command (teleoperation).",
+    "seed": "Seeds the generator that draws every episode's layout seed.",
+    "control_hz": "Control rate, Hz of simulated time (realtime mode: also of wall time).",
+    "substeps": "Physics steps per control step (physics dt = 1 / (control_hz * substeps); 1/240 s by default).",
+    "max_step": "Metres of tool displacement per control step for a unit action, per axis.",
+    "max_episode_steps": "Time limit in control steps; 0 = the task's default (Reach 50, PushNext 100).",
+    "command_timeout": "Realtime mode: a command older than this (s, wall time since receipt) counts as zero.",
+    "auto_reset": "Start the next episode as soon as one ends (else wait for reset_episode).",
+    "reject_ratio": "Reject commands with a component above this multiple of the maximum step.",
+    "frame_id": "World frame name: header frame of published poses; commands must use it (or leave it empty).",
+    "publish_images": "Publish camera/image_raw (rgb8).",
+    "image_rate": "Camera images per second of simulated time.",
+    "image_width": "Camera image width, pixels.",
+    "image_height": "Camera image height, pixels.",
+    "gui": "Open pybullet's GUI (needs a display).",
+}
+
+
+class KukaSimNode(Node):
+    """Holds a KukaBlockEnv; callbacks convert messages, step it, publish."""
+
+    def __init__(self) -> None:
+        super().__init__("kuka_sim")
+        self.params = self._declare_parameters()
+        p = self.params
+        if p.mode not in MODES:
+            raise ValueError(f"parameter mode must be one of {MODES}, got {p.mode!r}")
+        if not p.command_timeout > 0 or not p.reject_ratio >= 1 or not p.image_rate > 0:
+            raise ValueError("command_timeout and image_rate must be positive and reject_ratio at least 1")
+        self._env_settings = dict(control_hz=p.control_hz, substeps=p.substeps, max_step=p.max_step,
+                                  max_episode_steps=p.max_episode_steps, render_width=p.image_width,
+                                  render_height=p.image_height, gui=p.gui)
+        self.env = KukaBlockEnv(task=p.task, **self._env_settings)
+        self._period = self.env.config.control_period
+        self._seeds = np.random.default_rng(p.seed)
+        self._sim_time = 0.0
+        self._next_image_time = 0.0
+        self._episode_id = 0
+        self._episode_started = False  # becomes True at the first episode's start
+        self._steps = 0
+        self._return = 0.0
+        self._evaluation = False
+        self._episode_over = False
+        self._latest: tuple[np.ndarray, float] | None = None   # realtime: (action, receipt time)
+        self._counts = {"steps": 0, "rejected": 0}
+
+        reliable = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_transition = self.create_publisher(Transition, "transition", QoSProfile(
+            depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE))
+        self.pub_summary = self.create_publisher(EpisodeSummary, "episode_summary", reliable)
+        self.pub_ee = self.create_publisher(PoseStamped, "ee_pose", reliable)
+        self.pub_blocks = self.create_publisher(PoseArray, "block_poses", reliable)
+        self.pub_joints = self.create_publisher(JointState, "joint_states", reliable)
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", reliable)
+        self.pub_image = self.create_publisher(Image, "camera/image_raw", QoSProfile(
+            depth=2, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)) \
+            if p.publish_images else None
+        self.create_subscription(TwistStamped, "cmd", self._on_command, reliable)
+        self.create_service(ResetEpisode, "reset_episode", self._on_reset)
+        self._new_episode(seed=-1, target=-1, evaluation=False)
+        if p.mode == "realtime":
+            self.create_timer(self._period, self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f"{p.mode} simulator ready: {self.env.task}, {p.control_hz:g} Hz x {p.substeps} substeps, "
+            f"max step {p.max_step:g} m, observation {self.env.layout.dim} floats")
+
+    def _declare_parameters(self) -> Parameters:
+        values = {}
+        for name, default in vars(Parameters()).items():
+            # Floats accept integers too (a YAML "control_hz: 20" is an integer).
+            descriptor = ParameterDescriptor(description=DESCRIPTIONS[name], read_only=True,
+                                             dynamic_typing=isinstance(default, float))
+            value = self.declare_parameter(name, default, descriptor).value
+            if isinstance(default, float):
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise ValueError(f"parameter {name} must be a number, got {value!r}")
+                value = float(value)
+            values[name] = value
+        return Parameters(**values)
+
+    # -- callbacks ----------------------------------------------------------------------------
+    def _on_command(self, msg: TwistStamped) -> None:
+        check = conversions.twist_to_action(msg, self._period, self.env.max_step, self.params.frame_id,
+                                            self.params.reject_ratio)
+        if check.action is None:
+            self._counts["rejected"] += 1
+            self.get_logger().warn(f"command rejected: {check.problem}", throttle_duration_sec=WARN_EVERY_S)
+            return
+        if check.clipped:
+            self.get_logger().warn("command beyond the maximum step: clipped", throttle_duration_sec=WARN_EVERY_S)
+        if check.angular_ignored:
+            self.get_logger().warn("angular velocity ignored: the tool is held pointing down",
+                                   throttle_duration_sec=WARN_EVERY_S)
+        if self.params.mode == "realtime":
+            self._latest = (check.action, time.monotonic())
+        elif self._episode_over:
+            self.get_logger().warn("episode over and auto_reset is false: command dropped, call reset_episode",
+                                   throttle_duration_sec=WARN_EVERY_S)
+        else:
+            self._step(check.action)
+
+    def _on_tick(self) -> None:
+        if self._episode_over:
+            return
+        action = np.zeros(3, np.float32)
+        if self._latest is not None and time.monotonic() - self._latest[1] <= self.params.command_timeout:
+            action = self._latest[0]
+        self._step(action)
+
+    def _on_reset(self, request: ResetEpisode.Request, response: ResetEpisode.Response) -> ResetEpisode.Response:
+        try:
+            if request.task and request.task != self.env.task:
+                if request.task not in TASKS:
+                    raise ValueError(f"unknown task {request.task!r}; expected one of {', '.join(TASKS)}")
+                self._finish_episode()
+                new_env = KukaBlockEnv(task=request.task, **self._env_settings)
+                self.env.close()
+                self.env = new_env
+            message = self._new_episode(int(request.seed), int(request.target), bool(request.evaluation))
+        except (ValueError, RuntimeError) as error:
+            response.success = False
+            response.message = str(error)
+            self.get_logger().warn(f"reset_episode failed: {error}")
+            return response
+        response.success = True
+        response.message = message
+        response.episode_id = self._episode_id
+        response.target = self.env.goal.target
+        response.observation = conversions.float32_array(self.env.observation)
+        return response
+
+    # -- episodes -----------------------------------------------------------------------------
+    def _new_episode(self, seed: int, target: int, evaluation: bool) -> str:
+        """End the current episode (if it has steps) and start a new one; returns a description."""
+        if target >= len(BLOCK_COLOURS) or target < -1:
+            raise ValueError(f"target must be -1 or a block index 0..{len(BLOCK_COLOURS) - 1}, got {target}")
+        self._finish_episode()
+        if self._episode_started and self._steps > 0:
+            self._episode_id += 1
+        if seed < 0:
+            seed = int(self._seeds.integers(2**31))
+        _, info = self.env.reset(seed=seed, options={"target": target})
+        self._episode_started = True
+        self._steps, self._return, self._evaluation, self._episode_over = 0, 0.0, evaluation, False
+        self._publish_state()
+        message = (f"episode {self._episode_id}: {self.env.task}, target {info['target']} "
+                   f"({BLOCK_COLOURS[info['target']]}), seed {seed}")
+        self.get_logger().info(message)
+        return message
+
+    def _finish_episode(self, success: bool = False) -> None:
+        """Publish the summary of the current episode, if it has steps and was not summarised yet."""
+        if not self._episode_started or self._steps == 0 or self._episode_over:
+            return
+        self._episode_over = True
+        self.pub_summary.publish(conversions.episode_summary(
+            self._sim_time, self.params.frame_id, self._episode_id, self.env.task, self.env.goal.target,
+            self._steps, success, self._return, self._evaluation))
+
+    def _step(self, action: np.ndarray) -> None:
+        observation = self.env.observation
+        next_observation, reward, terminated, truncated, info = self.env.step(action)
+        self._sim_time += self._period
+        self._return += reward
+        step = self._steps
+        self._steps += 1
+        self._counts["steps"] += 1
+        self.pub_transition.publish(conversions.transition(
+            self._sim_time, self.params.frame_id, self._episode_id, step, self.env.task, observation,
+            info["applied_action"], next_observation, reward, terminated, truncated))
+        self._publish_state()
+        if terminated or truncated:
+            self._finish_episode(success=info["success"])
+            if self.params.auto_reset:
+                self._new_episode(seed=-1, target=-1, evaluation=False)
+
+    def _publish_state(self) -> None:
+        t, frame = self._sim_time, self.params.frame_id
+        scene = self.env.scene
+        tool_pos, tool_quat = scene.tool_pose()
+        block_pos, block_quat = scene.block_poses()
+        self.pub_ee.publish(conversions.pose_stamped(t, frame, tool_pos, tool_quat))
+        self.pub_blocks.publish(conversions.pose_array(t, frame, block_pos, block_quat))
+        self.pub_joints.publish(conversions.joint_state(t, JOINT_NAMES, *scene.joint_states()))
+        self.pub_clock.publish(conversions.clock(t))
+        if self.pub_image is not None and t >= self._next_image_time:
+            self._next_image_time = t + 1.0 / self.params.image_rate
+            self.pub_image.publish(conversions.image(t, frame, self.env.render()))
+
+    def close(self) -> None:
+        message = f"stopping after {self._counts['steps']} steps ({self._counts['rejected']} commands rejected)"
+        if self.context.ok():
+            self.get_logger().info(message)
+        else:  # after Ctrl-C the context is already shut down and /rosout is gone
+            print(f"[kuka_sim] {message}", flush=True)
+        self.env.close()
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node = None
+    status = 0
+    try:
+        node = KukaSimNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, TypeError, RuntimeError, ParameterException) as error:
+        print(f"kuka_sim: {error}", file=sys.stderr)
+        status = 1
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,185 @@
+"""The observation layout of every task: the one place where it is written down.
+
+An observation is a flat ``float32`` vector made of named fields, in this order:
+
+=================  ====  ==============================================================
+field              size  content
+=================  ====  ==============================================================
+``block_i_pos``    3     block ``i``'s centre minus the tool point, world axes,
+                         divided by :data:`POSITION_SCALE` (0.1 m): unit = 10 cm
+``block_i_rot``    6     block ``i``'s orientation: the first two columns of its
+                         rotation matrix (its x and y axes in world coordinates)
+``ee_pos``         3     the tool point minus the workspace box centre, world axes,
+                         divided by :data:`POSITION_SCALE`
+``ee_rot``         6     the tool's orientation, as for the blocks (held pointing down)
+task encoding      3/6   Reach: ``target`` one-hot; PushNext: ``push`` one-hot then
+                         ``next_to`` one-hot
+=================  ====  ==============================================================
+
+for blocks ``i = 0, 1, 2`` (red, green, blue). Why this form:
+
+* Positions are given relative to the tool point and at about unit scale. With
+  absolute positions in metres plus a one-hot target a learner must pick a block
+  by the one-hot *and* subtract the end effector from signals that vary by a few
+  centimetres; relative offsets in units of 10 cm make the quantity that matters
+  (where is the block from the gripper) directly readable, while the one-hot
+  target still decides which block counts.
+* Orientations use the continuous 6-number form (two rotation-matrix columns):
+  no quaternion sign flip, no angle wrap-around, entries in [-1, 1].
+* The tool's own position (relative to the workspace box centre) tells the
+  policy where the workspace limits are.
+
+Frames: "world" is the frame of the Kuka's base, x pointing away from the robot
+over the table, z up, origin on the table top (z = 0 is the table surface).
+The tool point is the centre of the flange face of the Kuka's last link
+(:data:`dac_kuka_sim.scene.TOOL_OFFSET` beyond link 7's frame).
+
+:func:`observation_layout` returns the :class:`ObservationLayout` of a task; the
+environment builds observations with :meth:`ObservationLayout.encode`, the
+scripted experts read them back with :meth:`ObservationLayout.get`, and the
+package README's table is :meth:`ObservationLayout.markdown_table` (a test
+checks that they agree).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+#: Metres per observation unit for every position entry.
+POSITION_SCALE = 0.1
+#: Number of blocks in the scene.
+NUM_BLOCKS = 3
+#: Block colours, in block index order (the one-hot index of a block).
+BLOCK_COLOURS = ("red", "green", "blue")
+#: Bound on every position entry (units of POSITION_SCALE, i.e. 2 m); observations are clipped to it.
+POSITION_BOUND = 20.0
+
+REACH = "KukaReach-v0"
+PUSH_NEXT = "KukaPushNext-v0"
+TASKS = (REACH, PUSH_NEXT)
+
+
+@dataclass(frozen=True)
+class Field:
+    """One named, contiguous part of an observation."""
+
+    name: str
+    size: int
+    unit: str
+    frame: str
+    description: str
+    low: float
+    high: float
+    start: int = 0
+
+    @property
+    def slice(self) -> slice:
+        return slice(self.start, self.start + self.size)
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """The fields of one task's observation, in order."""
+
+    task: str
+    fields: tuple[Field, ...]
+    _index: dict[str, Field] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_index", {f.name: f for f in self.fields})
+
+    @property
+    def dim(self) -> int:
+        """Length of the observation vector."""
+        return sum(f.size for f in self.fields)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.fields)
+
+    def __getitem__(self, name: str) -> slice:
+        """The slice of field ``name``, e.g. ``obs[layout["ee_pos"]]``."""
+        return self._index[name].slice
+
+    def field(self, name: str) -> Field:
+        return self._index[name]
+
+    def get(self, obs: np.ndarray, name: str) -> np.ndarray:
+        """Field ``name`` of ``obs`` (shape ``(..., dim)``) -> ``(..., size)``."""
+        return np.asarray(obs)[..., self[name]]
+
+    def split(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        """Every field of ``obs`` by name."""
+        return {f.name: np.asarray(obs)[..., f.slice] for f in self.fields}
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-entry ``(low, high)`` float32 arrays (the observation space's bounds)."""
+        low = np.concatenate([np.full(f.size, f.low, np.float32) for f in self.fields])
+        high = np.concatenate([np.full(f.size, f.high, np.float32) for f in self.fields])
+        return low, high
+
+    def encode(self, tool_pos: np.ndarray, tool_rot6: np.ndarray, block_pos: np.ndarray,
+               block_rot6: np.ndarray, workspace_centre: np.ndarray, task_vector: np.ndarray) -> np.ndarray:
+        """Build an observation from world-frame quantities.
+
+        Args:
+            tool_pos: ``(3,)`` tool point, metres.
+            tool_rot6: ``(6,)`` tool orientation (x axis then y axis, world frame).
+            block_pos: ``(NUM_BLOCKS, 3)`` block centres, metres.
+            block_rot6: ``(NUM_BLOCKS, 6)`` block orientations.
+            workspace_centre: ``(3,)`` centre of the workspace box, metres.
+            task_vector: the task encoding (one-hots), length ``dim - 9 * (NUM_BLOCKS + 1)``.
+        Returns:
+            ``(dim,)`` float32, clipped to :meth:`bounds`.
+        """
+        rel = (np.asarray(block_pos, np.float64) - tool_pos) / POSITION_SCALE
+        per_block = np.concatenate([np.clip(rel, -POSITION_BOUND, POSITION_BOUND), block_rot6], axis=1)
+        ee = np.clip((np.asarray(tool_pos, np.float64) - workspace_centre) / POSITION_SCALE,
+                     -POSITION_BOUND, POSITION_BOUND)
+        return np.concatenate([per_block.ravel(), ee, tool_rot6, task_vector]).astype(np.float32)
+
+    def markdown_table(self) -> str:
+        """The layout as a Markdown table (indices, name, unit, frame, meaning)."""
+        lines = [f"`{self.task}`: {self.dim} entries.", "",
+                 "| indices | field | unit | frame | meaning |", "|---|---|---|---|---|"]
+        for f in self.fields:
+            lines.append(f"| {f.start}-{f.start + f.size - 1} | `{f.name}` | {f.unit} | {f.frame} | {f.description} |")
+        return "\n".join(lines)
+
+
+def _build(task: str, task_fields: list[tuple[str, str]]) -> ObservationLayout:
+    raw: list[Field] = []
+    for i, colour in enumerate(BLOCK_COLOURS):
+        raw.append(Field(f"block_{i}_pos", 3, "0.1 m", "world axes, from the tool point",
+                         f"{colour} block centre minus tool point", -POSITION_BOUND, POSITION_BOUND))
+        raw.append(Field(f"block_{i}_rot", 6, "1", "world",
+                         f"{colour} block x axis then y axis (rotation-matrix columns 0, 1)", -1.0, 1.0))
+    raw.append(Field("ee_pos", 3, "0.1 m", "world axes, from the workspace box centre",
+                     "tool point minus workspace centre", -POSITION_BOUND, POSITION_BOUND))
+    raw.append(Field("ee_rot", 6, "1", "world", "tool x axis then y axis (held pointing down)", -1.0, 1.0))
+    for name, description in task_fields:
+        raw.append(Field(name, NUM_BLOCKS, "1", "-", description, 0.0, 1.0))
+    fields, start = [], 0
+    for f in raw:
+        fields.append(Field(f.name, f.size, f.unit, f.frame, f.description, f.low, f.high, start))
+        start += f.size
+    return ObservationLayout(task, tuple(fields))
+
+
+@lru_cache(maxsize=None)
+def observation_layout(task: str) -> ObservationLayout:
+    """The observation layout of ``task`` (``"KukaReach-v0"`` or ``"KukaPushNext-v0"``)."""
+    if task == REACH:
+        return _build(task, [("target", "one-hot of the block to reach")])
+    if task == PUSH_NEXT:
+        return _build(task, [("push", "one-hot of the block to push"),
+                             ("next_to", "one-hot of the block it must end up next to")])
+    raise ValueError(f"unknown task {task!r}; expected one of {', '.join(TASKS)}")
+
+
+def one_hot(index: int, size: int = NUM_BLOCKS) -> np.ndarray:
+    vector = np.zeros(size, np.float32)
+    vector[index] = 1.0
+    return vector

@@ -1,0 +1,151 @@
+"""Configuration dataclasses. Defaults are the paper's settings (Kostrikov et al. 2019,
+section 5 and appendix A); each field's ``help`` metadata says what it is and where the
+value comes from, and doubles as the trainer's ``--help`` text.
+
+Variants of the paper (reward form, absorbing states on/off, fixed or AIRL
+discriminator, TD3 on the environment reward, behavioural cloning) are chosen by
+:func:`variant`.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+RewardKind = Literal["dac", "gail", "logd", "env"]
+DiscriminatorKind = Literal["gail", "airl", "fixed"]
+Schedule = Literal["episode", "step"]
+
+
+def _f(default: Any, help: str) -> Any:  # noqa: A002 - "help" mirrors argparse
+    if isinstance(default, (list, dict, tuple)):
+        return field(default_factory=lambda: type(default)(default), metadata={"help": help})
+    return field(default=default, metadata={"help": help})
+
+
+@dataclass
+class TD3Config:
+    """TD3 (Fujimoto et al. 2018) as DAC uses it."""
+
+    actor_hidden: tuple[int, ...] = _f((400, 300), "actor MLP hidden sizes, ReLU, tanh output (paper: 400-300)")
+    critic_hidden: tuple[int, ...] = _f((400, 300), "each twin critic's MLP hidden sizes, ReLU (paper: 400-300)")
+    actor_lr: float = _f(1e-3, "actor Adam learning rate (paper: 1e-3)")
+    critic_lr: float = _f(1e-3, "critic Adam learning rate (paper: 1e-3)")
+    actor_lr_decay: float = _f(0.5, "factor applied to the actor learning rate every actor_lr_decay_every steps "
+                                     "(paper: 0.5)")
+    actor_lr_decay_every: int = _f(100_000, "TD3 training steps between actor learning-rate decays (paper: 1e5)")
+    actor_grad_clip: float = _f(40.0, "global gradient-norm clip of the actor (paper: 40); <= 0 disables")
+    gamma: float = _f(0.99, "discount factor (paper: 0.99)")
+    tau: float = _f(0.005, "Polyak rate of the target networks (TD3: 0.005)")
+    policy_noise: float = _f(0.2, "std of the target-policy smoothing noise (TD3: 0.2)")
+    noise_clip: float = _f(0.5, "clip of the target-policy smoothing noise (TD3: 0.5)")
+    policy_delay: int = _f(2, "critic updates per actor and target update (TD3: 2)")
+    exploration_noise: float = _f(0.1, "std of the Gaussian exploration noise, in [-1, 1] action units (TD3: 0.1)")
+    batch_size: int = _f(100, "TD3 minibatch size (paper: 100)")
+    actor_warmup_updates: int = _f(0, "critic updates before the first actor update (paper: 0; the authors' "
+                                      "code used 1000)")
+    orthogonal_init: bool = _f(True, "orthogonal weights, zero biases, actor output gain 0.01 (the authors' code; "
+                                     "the paper does not say); off: torch.nn.Linear's default")
+
+
+@dataclass
+class DiscriminatorConfig:
+    """The off-policy GAIL discriminator (section 4.3) trained with a gradient penalty."""
+
+    kind: DiscriminatorKind = _f("gail", "gail: D(s, a) MLP; airl: g(s) + gamma h(s') - h(s) (Fu et al.); "
+                                         "fixed: untrained, outputs 0.5 everywhere (ablation)")
+    hidden: tuple[int, ...] = _f((100, 100), "discriminator MLP hidden sizes, tanh (paper: 2x100 as in GAIL; the "
+                                             "authors' code used 256-256)")
+    lr: float = _f(1e-3, "discriminator Adam learning rate (paper: 1e-3)")
+    gradient_penalty: float = _f(10.0, "weight lambda of the gradient penalty (paper: 10); 0 disables")
+    batch_size: int = _f(100, "policy and expert minibatch size of each discriminator step (paper: 100)")
+
+
+@dataclass
+class AgentConfig:
+    """Everything a DAC agent needs besides the dimensions and the expert data."""
+
+    reward: RewardKind = _f("dac", "reward from the discriminator logit: dac = log D - log(1 - D), "
+                                   "gail = -log(1 - D), logd = log D; env = the environment's reward (plain TD3)")
+    absorbing: bool = _f(True, "learn absorbing-state rewards (DAC); off = the classic done mask")
+    subsampling: int = _f(20, "keep every N-th expert transition, random offset per trajectory, absorbing "
+                              "ones always (paper MuJoCo: 20; Kuka tasks: 1)")
+    normalize_observations: bool = _f(False, "standardise observations with the expert's mean and std (Orsini "
+                                             "et al. 2021); off in the paper")
+    start_steps: int = _f(1000, "uniformly random exploration steps before training starts (paper: 1000)")
+    schedule: Schedule = _f("episode", "episode: after each episode, as many discriminator then TD3 steps as "
+                                       "it had steps (paper); step: updates_per_step of each per env step")
+    updates_per_step: float = _f(1.0, "with schedule=step: discriminator and TD3 steps per environment step")
+    replay_capacity: int = _f(1_000_000, "policy replay buffer size in transitions")
+    td3: TD3Config = field(default_factory=TD3Config, metadata={"help": "TD3 settings"})
+    discriminator: DiscriminatorConfig = field(default_factory=DiscriminatorConfig,
+                                               metadata={"help": "discriminator settings"})
+
+    @property
+    def imitation(self) -> bool:
+        """Rewards come from a discriminator (anything but ``reward == "env"``)."""
+        return self.reward != "env"
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "AgentConfig":
+        d = dict(d)
+        td3 = TD3Config(**_tuples(d.pop("td3", {})))
+        disc = DiscriminatorConfig(**_tuples(d.pop("discriminator", {})))
+        return cls(td3=td3, discriminator=disc, **d)
+
+
+def _tuples(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+
+
+@dataclass
+class BCConfig:
+    """Behavioural cloning baseline: the TD3 actor regressed onto expert actions."""
+
+    hidden: tuple[int, ...] = _f((400, 300), "actor MLP hidden sizes (same as the TD3 actor)")
+    lr: float = _f(1e-3, "Adam learning rate")
+    batch_size: int = _f(100, "minibatch size")
+    normalize_observations: bool = _f(False, "standardise observations with the expert statistics")
+
+
+# The paper's comparisons, by name: reward form, absorbing states, discriminator kind.
+VARIANTS: dict[str, dict[str, Any]] = {
+    "dac": dict(reward="dac", absorbing=True, disc="gail"),
+    "dac-noabs": dict(reward="dac", absorbing=False, disc="gail"),
+    "gail": dict(reward="gail", absorbing=False, disc="gail"),
+    "gail-abs": dict(reward="gail", absorbing=True, disc="gail"),
+    "logd": dict(reward="logd", absorbing=False, disc="gail"),
+    "logd-abs": dict(reward="logd", absorbing=True, disc="gail"),
+    "airl": dict(reward="dac", absorbing=True, disc="airl"),
+    "airl-noabs": dict(reward="dac", absorbing=False, disc="airl"),
+    "fixed-gail": dict(reward="gail", absorbing=False, disc="fixed"),
+    "fixed-logd": dict(reward="logd", absorbing=False, disc="fixed"),
+    "td3": dict(reward="env", absorbing=False, disc="gail"),
+}
+VARIANT_HELP: dict[str, str] = {
+    "dac": "DAC: log D - log(1 - D) with learned absorbing states",
+    "dac-noabs": "the DAC reward without absorbing states",
+    "gail": "-log(1 - D) without absorbing states (GAIL's reward; survival bias)",
+    "gail-abs": "-log(1 - D) with absorbing states",
+    "logd": "log D without absorbing states (step-penalty bias)",
+    "logd-abs": "log D with absorbing states",
+    "airl": "AIRL-structured discriminator g(s) + gamma h(s') - h(s) in TD3, absorbing states",
+    "airl-noabs": "the AIRL discriminator without absorbing states",
+    "fixed-gail": "untrained discriminator (D = 0.5) with -log(1 - D): the survival-bonus ablation",
+    "fixed-logd": "untrained discriminator (D = 0.5) with log D",
+    "td3": "TD3 on the environment's reward (no imitation): the learner's validation",
+    "bc": "behavioural cloning on the demonstrations (baseline, no environment interaction)",
+}
+
+
+def variant(name: str, base: AgentConfig | None = None) -> AgentConfig:
+    """The :class:`AgentConfig` of a named variant, other settings taken from ``base``."""
+    if name not in VARIANTS:
+        raise KeyError(f"unknown variant {name!r}; choose from {sorted(VARIANTS)} (or 'bc')")
+    spec = VARIANTS[name]
+    base = AgentConfig() if base is None else base
+    disc = dataclasses.replace(base.discriminator, kind=spec["disc"])
+    return dataclasses.replace(base, reward=spec["reward"], absorbing=spec["absorbing"], discriminator=disc)

@@ -1,0 +1,63 @@
+"""Evaluation as in the paper: episodes without exploration noise, success rate and normalised return."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass
+class EvalResult:
+    """Outcome of :func:`evaluate` over ``episodes`` episodes.
+
+    Attributes:
+        success_rate: fraction of episodes whose last ``info["success"]`` was true.
+        mean_return, std_return: undiscounted environment return.
+        mean_length: steps per episode.
+        returns: per-episode returns.
+    """
+
+    success_rate: float
+    mean_return: float
+    std_return: float
+    mean_length: float
+    returns: list[float] = field(default_factory=list)
+
+    def normalized_return(self, random_return: float | None, expert_return: float | None) -> float | None:
+        """``(R - R_random) / (R_expert - R_random)``: 0 = random policy, 1 = expert (paper's score)."""
+        if random_return is None or expert_return is None or expert_return == random_return:
+            return None
+        return (self.mean_return - random_return) / (expert_return - random_return)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"success_rate": self.success_rate, "mean_return": self.mean_return,
+                "std_return": self.std_return, "mean_length": self.mean_length}
+
+
+def evaluate(env: Any, policy: Policy, episodes: int, seed: int) -> EvalResult:
+    """Run ``episodes`` episodes of ``policy`` on a gymnasium ``env``, episode ``i`` reset with
+    seed ``seed + i`` (the same set of starts at every evaluation)."""
+    returns, lengths, successes = [], [], []
+    for i in range(episodes):
+        obs, info = env.reset(seed=seed + i)
+        total, steps, done = 0.0, 0, False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(policy(obs))
+            total += float(reward)
+            steps += 1
+            done = terminated or truncated
+        returns.append(total)
+        lengths.append(steps)
+        successes.append(bool(info.get("success", False)))
+    r = np.asarray(returns)
+    return EvalResult(float(np.mean(successes)), float(r.mean()), float(r.std()), float(np.mean(lengths)),
+                      returns)
+
+
+def random_policy(action_dim: int, seed: int) -> Policy:
+    """Uniform actions in ``[-1, 1]^action_dim`` (the paper's 0 of the normalised score)."""
+    rng = np.random.default_rng(seed)
+    return lambda obs: rng.uniform(-1.0, 1.0, action_dim).astype(np.float32)

@@ -1,0 +1,133 @@
+"""The in-process training loop: environment stepping, the agent's schedule, evaluation.
+
+No file I/O, no ROS: results leave through callbacks (the trainer CLI writes them
+to a run directory). The environment is any gymnasium environment whose actions
+are in ``[-1, 1]`` (wrap others with ``gymnasium.wrappers.RescaleAction``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from dac_ros.core.agent import DACAgent
+from dac_ros.core.bc import BCAgent
+from dac_ros.core.evaluation import evaluate
+
+Callback = Callable[[dict[str, Any]], None]
+
+
+def _help(default: Any, text: str) -> Any:
+    return field(default=default, metadata={"help": text})
+
+
+@dataclass
+class LoopConfig:
+    """How long to train and how to evaluate."""
+
+    total_steps: int = _help(20_000, "environment steps to train for (BC: gradient steps)")
+    eval_every: int = _help(1_000, "environment steps between evaluations")
+    dense_eval_every: int = _help(250, "environment steps between evaluations before dense_eval_until")
+    dense_eval_until: int = _help(5_000, "evaluate every dense_eval_every steps until this step")
+    eval_episodes: int = _help(50, "evaluation episodes, no exploration noise (paper: 10)")
+    eval_seed: int = _help(1_000_000, "evaluation episode i resets with seed eval_seed + i (same starts each time)")
+    train_seed: int = _help(0, "training episode k resets with seed train_seed + k")
+
+
+def next_eval_step(steps: int, cfg: LoopConfig) -> int:
+    """The first evaluation point strictly after ``steps``."""
+    if steps < cfg.dense_eval_until and cfg.dense_eval_every > 0:
+        candidate = (steps // cfg.dense_eval_every + 1) * cfg.dense_eval_every
+        if candidate <= cfg.dense_eval_until:
+            return candidate
+    return (steps // cfg.eval_every + 1) * cfg.eval_every
+
+
+class TrainingLoop:
+    """Trains a :class:`DACAgent` on ``env`` and evaluates it on ``eval_env``.
+
+    Callbacks (all optional) receive one flat dict each:
+    ``on_episode`` after every training episode (its return, success, length and the
+    update statistics), ``on_eval`` after every evaluation, ``on_progress`` with the
+    environment step count after every step.
+    """
+
+    def __init__(self, agent: DACAgent, env: Any, eval_env: Any, cfg: LoopConfig,
+                 on_episode: Callback | None = None, on_eval: Callback | None = None,
+                 on_progress: Callable[[int], None] | None = None):
+        self.agent, self.env, self.eval_env, self.cfg = agent, env, eval_env, cfg
+        self.on_episode, self.on_eval, self.on_progress = on_episode, on_eval, on_progress
+        self.evaluations: list[dict[str, Any]] = []
+
+    def evaluate(self) -> dict[str, Any]:
+        result = evaluate(self.eval_env, lambda o: self.agent.act(o, explore=False), self.cfg.eval_episodes,
+                          self.cfg.eval_seed)
+        row = {"env_steps": self.agent.env_steps, "episodes": self.agent.episodes, **result.as_dict()}
+        self.evaluations.append(row)
+        if self.on_eval:
+            self.on_eval(row)
+        return row
+
+    def run(self) -> list[dict[str, Any]]:
+        """Train until ``total_steps`` environment steps (counting those of a resumed agent)."""
+        agent, cfg = self.agent, self.cfg
+        if agent.env_steps == 0:
+            self.evaluate()
+        next_eval = next_eval_step(agent.env_steps, cfg)
+        while agent.env_steps < cfg.total_steps:
+            obs, info = self.env.reset(seed=cfg.train_seed + agent.episodes)
+            total, length, done = 0.0, 0, False
+            stats: dict[str, float] = {}
+            while not done:
+                action = agent.act(obs, explore=True)
+                next_obs, reward, terminated, truncated, info = self.env.step(action)
+                agent.observe(obs, action, next_obs, terminated, truncated, reward=float(reward))
+                obs, total, length = next_obs, total + float(reward), length + 1
+                done = terminated or truncated or agent.env_steps >= cfg.total_steps
+                if self.on_progress:
+                    self.on_progress(agent.env_steps)
+                if agent.config.schedule == "step":
+                    stats = agent.update() or stats
+            if not (terminated or truncated):  # cut by the step budget: close the episode for the schedule
+                agent.end_episode()
+            stats = agent.update() or stats
+            if self.on_episode:
+                self.on_episode({"env_steps": agent.env_steps, "episodes": agent.episodes, "return": total,
+                                 "length": length, "success": float(bool(info.get("success", False))),
+                                 **stats})
+            if agent.env_steps >= next_eval or agent.env_steps >= cfg.total_steps:
+                self.evaluate()
+                next_eval = next_eval_step(agent.env_steps, cfg)
+        return self.evaluations
+
+
+def train_bc(agent: BCAgent, eval_env: Any, cfg: LoopConfig, on_eval: Callback | None = None,
+             on_progress: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
+    """Behavioural cloning: ``cfg.total_steps`` gradient steps, evaluated on the same schedule
+    (read as gradient steps); it never interacts with the environment while training."""
+    rows: list[dict[str, Any]] = []
+
+    def do_eval(stats: dict[str, float]) -> None:
+        result = evaluate(eval_env, lambda o: agent.act(o, explore=False), cfg.eval_episodes, cfg.eval_seed)
+        row = {"env_steps": 0, "bc_steps": agent.steps, **result.as_dict(), **stats}
+        rows.append(row)
+        if on_eval:
+            on_eval(row)
+
+    if agent.steps == 0:
+        do_eval({})
+    while agent.steps < cfg.total_steps:
+        target = min(next_eval_step(agent.steps, cfg), cfg.total_steps)
+        stats = agent.update(target - agent.steps)
+        if on_progress:
+            on_progress(agent.steps)
+        do_eval(stats)
+    return rows
+
+
+def first_step_reaching(evaluations: list[dict[str, Any]], key: str, threshold: float) -> int | None:
+    """The first ``env_steps`` whose ``key`` is at least ``threshold`` (``None`` if never)."""
+    for row in evaluations:
+        if row[key] >= threshold:
+            return int(row["env_steps"])
+    return None
+

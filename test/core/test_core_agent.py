@@ -1,0 +1,154 @@
+"""The agent: the discriminator learns, checkpoints round-trip, seeds reproduce, schedules book updates."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from dac_ros.core.absorbing import wrap_episode
+from dac_ros.core.agent import DACAgent
+from dac_ros.core.bc import BCAgent
+from dac_ros.core.episodes import Episode
+from dac_ros.core.config import AgentConfig, DiscriminatorConfig, TD3Config, variant
+from dac_ros.core.toy import PointReach, point_reach_demonstrations
+
+SMALL = AgentConfig(subsampling=1, start_steps=20, td3=TD3Config(actor_hidden=(32, 32), critic_hidden=(32, 32)),
+                    discriminator=DiscriminatorConfig(hidden=(32, 32)))
+
+
+@pytest.fixture(scope="module")
+def demos():
+    return point_reach_demonstrations(5, seed=0)
+
+
+def fill(agent: DACAgent, steps: int, seed: int = 3) -> None:
+    env = PointReach()
+    obs, _ = env.reset(seed=seed)
+    for _ in range(steps):
+        action = agent.act(obs, explore=True)
+        nxt, r, term, trunc, _ = env.step(action)
+        agent.observe(obs, action, nxt, term, trunc, r)
+        obs = env.reset()[0] if term or trunc else nxt
+
+
+def test_discriminator_separates_a_toy_batch():
+    """Expert and policy visit the same states but act differently: D must tell them apart."""
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(-1, 1, (200, 4)).astype(np.float32)
+    expert = Episode(obs, np.full((200, 2), 0.5, np.float32), obs, terminated=False, truncated=True)
+    agent = DACAgent(4, 2, dataclasses.replace(SMALL, absorbing=False), [expert], seed=0)
+    agent.replay.add(wrap_episode(Episode(obs, np.full((200, 2), -0.5, np.float32), obs, terminated=False,
+                                          truncated=True), absorbing=False))
+    first = agent.update(1)
+    for _ in range(10):
+        last = agent.update(20)
+    assert last["disc_loss"] < first["disc_loss"] - 0.3
+    assert last["expert_logit"] > last["policy_logit"] + 0.5
+    assert last["logit_spread"] == pytest.approx(last["expert_logit"] - last["policy_logit"])
+
+
+def test_checkpoint_round_trip_reproduces_actions(demos, tmp_path):
+    agent = DACAgent(4, 2, SMALL, demos, seed=1)
+    fill(agent, 60)
+    agent.update()
+    path = tmp_path / "agent.pt"
+    torch.save(agent.state_dict(include_replay=True), path)
+    restored = DACAgent.from_state_dict(torch.load(path, weights_only=True))
+    obs = np.random.default_rng(5).uniform(-1, 1, (10, 4)).astype(np.float32)
+    for o in obs:
+        np.testing.assert_array_equal(agent.act(o, explore=False), restored.act(o, explore=False))
+    # training continues identically (same buffers, optimisers and random state)
+    a, b = agent.update(3), restored.update(3)
+    assert a == b
+    np.testing.assert_array_equal(agent.act(obs[0], explore=True), restored.act(obs[0], explore=True))
+
+
+def test_same_seed_same_result(demos):
+    results = []
+    for _ in range(2):
+        agent = DACAgent(4, 2, SMALL, demos, seed=7)
+        fill(agent, 50)
+        results.append(agent.update(4))
+    assert results[0] == results[1]
+    other = DACAgent(4, 2, SMALL, demos, seed=8)
+    fill(other, 50)
+    assert other.update(4) != results[0]
+
+
+def test_episode_schedule_books_the_episode_length_after_warmup(demos):
+    agent = DACAgent(4, 2, dataclasses.replace(SMALL, start_steps=5), demos, seed=0)
+    o = np.zeros(4, np.float32)
+    a = np.zeros(2, np.float32)
+    for i in range(4):  # an episode ending before the warm-up is over books nothing
+        agent.observe(o, a, o, False, i == 3)
+    assert agent.pending_updates == 0
+    for i in range(6):
+        agent.observe(o, a, o, i == 5, False)
+    assert agent.pending_updates == 6
+    stats = agent.update()
+    assert stats["td3_steps"] == 6 and stats["discriminator_steps"] == 6
+    assert agent.pending_updates == 0 and agent.update() == {}
+
+
+def test_step_schedule_books_the_ratio(demos):
+    agent = DACAgent(4, 2, dataclasses.replace(SMALL, start_steps=0, schedule="step", updates_per_step=0.5),
+                     demos, seed=0)
+    o = np.zeros(4, np.float32)
+    for _ in range(5):
+        agent.observe(o, np.zeros(2, np.float32), o, False, False)
+    assert agent.pending_updates == 2  # 2.5 booked, 2 whole ones to run
+    assert agent.update()["td3_steps"] == 2
+
+
+def test_warmup_actions_are_random_then_the_policy_acts(demos):
+    agent = DACAgent(4, 2, dataclasses.replace(SMALL, start_steps=3), demos, seed=0)
+    o = np.zeros(4, np.float32)
+    random_actions = [agent.act(o, explore=True) for _ in range(3)]
+    assert not np.allclose(random_actions[0], random_actions[1])
+    greedy = agent.act(o, explore=False)
+    np.testing.assert_array_equal(greedy, agent.act(o, explore=False))
+    assert greedy.shape == (2,) and np.all(np.abs(greedy) <= 1)
+
+
+@pytest.mark.parametrize("name", ["dac", "gail", "logd", "airl", "airl-noabs", "fixed-gail", "dac-noabs"])
+def test_every_variant_updates(demos, name):
+    agent = DACAgent(4, 2, variant(name, SMALL), demos, seed=0)
+    fill(agent, 40)
+    stats = agent.update(4)
+    assert all(math.isfinite(v) for v in stats.values())
+    if name == "fixed-gail":
+        assert "disc_loss" not in stats and stats["reward"] == pytest.approx(math.log(2))
+    if name == "logd":
+        assert stats["reward"] < 0
+    if name == "gail":
+        assert stats["reward"] > 0
+    if variant(name).absorbing and name != "fixed-gail":
+        assert "absorbing_reward" in stats
+
+
+def test_observation_normalisation_uses_expert_statistics(demos):
+    agent = DACAgent(4, 2, dataclasses.replace(SMALL, normalize_observations=True), demos, seed=0)
+    expert = agent.expert.all()
+    ordinary = expert.obs[expert.masks != -1][:, :-1]
+    assert ordinary.mean(dim=0).abs().max() < 0.5  # roughly standardised
+    absorbing = expert.obs[expert.masks == -1]
+    torch.testing.assert_close(absorbing, torch.tensor([[0.0, 0, 0, 0, 1]]).expand_as(absorbing))
+
+
+def test_td3_alone_needs_no_demonstrations():
+    agent = DACAgent(4, 2, variant("td3", SMALL), None, seed=0)
+    fill(agent, 40)
+    stats = agent.update(3)
+    assert "disc_loss" not in stats and stats["td3_steps"] == 3
+
+
+def test_behavioural_cloning_fits_and_round_trips(demos, tmp_path):
+    bc = BCAgent(4, 2, expert_episodes=demos, seed=0)
+    first = bc.update(1)["bc_loss"]
+    last = bc.update(200)["bc_loss"]
+    assert last < first / 3
+    torch.save(bc.state_dict(), tmp_path / "bc.pt")
+    restored = BCAgent.from_state_dict(torch.load(tmp_path / "bc.pt", weights_only=True))
+    o = demos[0].observations[0]
+    np.testing.assert_array_equal(bc.act(o), restored.act(o))

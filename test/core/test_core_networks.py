@@ -1,0 +1,68 @@
+"""Networks: the fused twin critic is two independent MLPs; the AIRL logit has its structure."""
+import torch
+
+from dac_ros.core.networks import AIRLDiscriminator, FixedDiscriminator, TwinCritic
+
+
+def reference_member(critic: TwinCritic, k: int, x: torch.Tensor) -> torch.Tensor:
+    h1 = critic.hidden[0]
+    h = torch.relu(x @ critic.w0[:, k * h1:(k + 1) * h1] + critic.b0[k * h1:(k + 1) * h1])
+    for i, (w, b) in enumerate(zip(critic.weights, critic.biases)):
+        h = h @ w[k] + b[k]
+        if i < len(critic.weights) - 1:
+            h = torch.relu(h)
+    return h.squeeze(-1)
+
+
+def test_twin_critic_members_are_separate_mlps():
+    critic = TwinCritic(5, (7, 6), torch.Generator().manual_seed(0))
+    x = torch.randn(4, 5)
+    q = critic(x)
+    assert q.shape == (2, 4)
+    for k in range(2):
+        torch.testing.assert_close(q[k], reference_member(critic, k, x))
+    torch.testing.assert_close(critic.q1(x), q[0])
+    assert not torch.allclose(q[0], q[1])  # independently initialised
+
+
+def test_q1_with_detached_parameters_passes_gradient_to_the_input_only():
+    critic = TwinCritic(3, (8, 8), torch.Generator().manual_seed(0))
+    x = torch.randn(4, 3, requires_grad=True)
+    critic.q1(x, detach_parameters=True).sum().backward()
+    assert x.grad is not None and x.grad.abs().sum() > 0
+    assert all(p.grad is None for p in critic.parameters())
+
+
+def test_airl_logit_is_g_plus_discounted_h_next_minus_h():
+    d = AIRLDiscriminator(3, 1, (8,), torch.Generator().manual_seed(0), gamma=0.9)
+    s, s2 = torch.randn(5, 3), torch.randn(5, 3)
+    w = torch.tensor([1.0, 1.0, 0.0, 1.0, 0.0])
+    out = d(s, torch.zeros(5, 1), s2, w)
+    expected = d.g(s).squeeze(-1) + 0.9 * w * d.h(s2).squeeze(-1) - d.h(s).squeeze(-1)
+    torch.testing.assert_close(out, expected)
+
+
+def test_fixed_discriminator_outputs_one_half():
+    d = FixedDiscriminator(3, 1, (8,), torch.Generator())
+    assert list(d.parameters()) == []
+    torch.testing.assert_close(torch.sigmoid(d(torch.randn(4, 3), torch.randn(4, 1))), torch.full((4,), 0.5))
+
+
+def test_closed_form_input_gradient_matches_autograd():
+    from dac_ros.core.networks import Discriminator
+
+    d = Discriminator(4, 2, (16, 8), torch.Generator().manual_seed(0))
+    x = torch.randn(9, 6)
+    logits, grad = d.logits_with_input_grad(x, n_grad=3)
+    torch.testing.assert_close(logits, d(x[:, :4], x[:, 4:]))
+    xg = x[-3:].clone().requires_grad_(True)
+    (expected,) = torch.autograd.grad(d(xg[:, :4], xg[:, 4:]).sum(), xg)
+    torch.testing.assert_close(grad, expected)
+    # and its gradient in the parameters equals double backpropagation's
+    from dac_ros.core import losses
+
+    params = list(d.parameters())[:-1]  # the output bias does not move the input gradient
+    closed = torch.autograd.grad(losses.penalty_from_gradients(grad), params)
+    double = torch.autograd.grad(losses.gradient_penalty(d, [x[-3:, :4], x[-3:, 4:]]), params)
+    for a, b in zip(closed, double):
+        torch.testing.assert_close(a, b)

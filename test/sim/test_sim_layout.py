@@ -1,0 +1,104 @@
+"""The observation layout: one definition, matching the documentation and the simulator's state."""
+from __future__ import annotations
+
+import dataclasses
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from dac_kuka_sim.config import SimConfig
+from dac_kuka_sim.env import KukaBlockEnv
+from dac_kuka_sim.layout import NUM_BLOCKS, POSITION_SCALE, observation_layout
+
+PACKAGE = Path(__file__).resolve().parents[2] / "src" / "dac_kuka_sim"
+README = (PACKAGE / "README.md").read_text()
+TASKS = ("KukaReach-v0", "KukaPushNext-v0")
+
+
+def _readme_table(task: str) -> str:
+    match = re.search(rf"<!-- layout {re.escape(task)} -->\n(.*?)\n<!-- /layout -->", README, re.S)
+    assert match, f"README has no layout section for {task}"
+    return match.group(1).strip()
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_readme_table_is_the_layout(task):
+    assert _readme_table(task) == observation_layout(task).markdown_table()
+
+
+@pytest.mark.parametrize("task,dim,encoding", [("KukaReach-v0", 39, ["target"]),
+                                               ("KukaPushNext-v0", 42, ["push", "next_to"])])
+def test_fields_are_contiguous_and_complete(task, dim, encoding):
+    layout = observation_layout(task)
+    assert layout.dim == dim
+    expected = [f"block_{i}_{part}" for i in range(NUM_BLOCKS) for part in ("pos", "rot")] + ["ee_pos", "ee_rot"]
+    assert list(layout.names) == expected + encoding
+    start = 0
+    for field in layout.fields:
+        assert field.start == start and field.size > 0
+        start += field.size
+    assert start == dim
+    low, high = layout.bounds()
+    assert low.shape == high.shape == (dim,) and np.all(low < high)
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_observation_matches_simulator_state(task):
+    env = KukaBlockEnv(task=task)
+    try:
+        layout = env.layout
+        obs, info = env.reset(seed=4, options={"target": 2})
+        for _ in range(3):  # also after moving
+            tool, blocks = env.tool_position, env.block_positions
+            parts = layout.split(obs)
+            for i in range(NUM_BLOCKS):
+                np.testing.assert_allclose(parts[f"block_{i}_pos"] * POSITION_SCALE, blocks[i] - tool, atol=1e-6)
+                rot = parts[f"block_{i}_rot"].reshape(2, 3)
+                np.testing.assert_allclose(rot @ rot.T, np.eye(2), atol=1e-5)  # two orthonormal axes
+            centre = (np.array(env.config.workspace_low) + np.array(env.config.workspace_high)) / 2
+            np.testing.assert_allclose(parts["ee_pos"] * POSITION_SCALE, tool - centre, atol=1e-6)
+            # pointing down: the tool's x axis is world -x, its y axis world +y
+            np.testing.assert_allclose(parts["ee_rot"], [-1, 0, 0, 0, 1, 0], atol=1e-3)
+            key = "target" if task == "KukaReach-v0" else "push"
+            np.testing.assert_array_equal(parts[key], np.eye(3, dtype=np.float32)[2])
+            if task == "KukaPushNext-v0":
+                assert parts["next_to"].sum() == 1 and np.argmax(parts["next_to"]) == info["next_to"] != 2
+            obs, *_ = env.step(np.array([0.5, -1.0, -1.0]))
+    finally:
+        env.close()
+
+
+def test_block_yaw_is_readable_from_rot():
+    env = KukaBlockEnv()
+    try:
+        obs, _ = env.reset(seed=9)
+        _, quats = env.scene.block_poses()
+        for i, quat in enumerate(quats):
+            x, y, z, w = quat
+            yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+            rot = env.layout.get(obs, f"block_{i}_rot")
+            assert np.arctan2(rot[1], rot[0]) == pytest.approx(yaw, abs=1e-5)
+    finally:
+        env.close()
+
+
+def test_readme_defaults_table_matches_config():
+    rows = dict(re.findall(r"^\| `(\w+)` \| ([^|]+) \|", README, re.M))
+    defaults = SimConfig()
+    for field in dataclasses.fields(SimConfig):
+        assert field.name in rows, f"README does not document {field.name}"
+        assert rows[field.name].strip() == str(getattr(defaults, field.name)), field.name
+
+
+def test_params_yaml_lists_the_node_defaults():
+    from dac_kuka_sim.kuka_sim_node import DESCRIPTIONS, Parameters
+
+    params = yaml.safe_load((PACKAGE / "config" / "kuka_sim.yaml").read_text())["kuka_sim"]["ros__parameters"]
+    assert params == dataclasses.asdict(Parameters())
+    assert set(DESCRIPTIONS) == set(params)
+    config = SimConfig()
+    for name in ("control_hz", "substeps", "max_step", "max_episode_steps"):
+        assert params[name] == getattr(config, name)
