@@ -211,7 +211,7 @@ def bench_node(quick: bool) -> None:
     received: list[tuple[float, Transition]] = []
     sub = node.create_subscription(Transition, "transition", lambda m: received.append((time.perf_counter(), m)),
                                    QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    pub = node.create_publisher(TwistStamped, "cmd", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    pub = node.create_publisher(TwistStamped, "delta_twist_cmds", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     reset = node.create_client(ResetEpisode, "reset_episode")
 
     def spin_until(predicate, timeout=30.0):

@@ -93,9 +93,9 @@ def test_executable_starts_and_stops_cleanly_on_sigint(package, executable, node
 
     def started() -> bool:
         new_nodes = set(ros_client.node.get_node_names_and_namespaces()) - before
-        return bool(new_nodes) or not proc.alive()
+        return bool(new_nodes) or bool(proc.log().strip()) or not proc.alive()
 
-    # A ROS node shows up in the graph; a command-line tool just has to keep running.
+    # A ROS node shows up in the graph; a command-line tool shows its output; both must keep running.
     ros_client.spin_until(started, timeout=40)
     deadline = time.monotonic() + 3.0
     while time.monotonic() < deadline and proc.alive():

@@ -33,7 +33,7 @@ class SimClient:
                      node.create_subscription(EpisodeSummary, f"{namespace}/episode_summary", self.summaries.append,
                                               reliable),
                      node.create_subscription(PoseStamped, f"{namespace}/ee_pose", self.poses.append, reliable)]
-        self.cmd = node.create_publisher(TwistStamped, f"{namespace}/cmd", QoSProfile(depth=10,
+        self.cmd = node.create_publisher(TwistStamped, f"{namespace}/delta_twist_cmds", QoSProfile(depth=10,
                                          reliability=ReliabilityPolicy.RELIABLE))
         self.reset_client = node.create_client(ResetEpisode, f"{namespace}/reset_episode")
         self._request = ResetEpisode.Request
@@ -128,6 +128,9 @@ def test_bad_commands_never_step_and_node_survives(node_process, ros_client):
     np.testing.assert_array_equal(conversions.transition_arrays(msg)[1], np.array([1.0, 0.0, -0.5], np.float32))
     assert ros_client.spin_until(lambda: proc.log().count("command rejected") >= 1)
     assert proc.alive()
+    sim.reset()                                           # ends the 1-step episode: summarised as unfinished
+    assert ros_client.spin_until(lambda: len(sim.summaries) == 1)
+    assert (sim.summaries[0].length, sim.summaries[0].success, sim.summaries[0].episode_id) == (1, False, 0)
     assert proc.stop() == 0, proc.log()
     assert "4 commands rejected" in proc.log()
 
@@ -161,11 +164,19 @@ def test_params_file_namespace_and_task_switch(node_process, ros_client, tmp_pat
     params = tmp_path / "sim.yaml"
     # "/**/kuka_sim" matches the node in any namespace (a bare "kuka_sim" only matches /kuka_sim).
     params.write_text("/**/kuka_sim:\n  ros__parameters:\n    task: KukaPushNext-v0\n    seed: 5\n"
-                      "    max_episode_steps: 3\n    control_hz: 20\n")
+                      "    max_episode_steps: 3\n    control_hz: 20\n    publish_images: true\n"
+                      "    image_rate: 10.0\n    image_width: 32\n    image_height: 24\n")
     proc = node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "--params-file", str(params),
                         "-r", "__ns:=/sim7")
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Image
+
+    images = []
+    sub = ros_client.node.create_subscription(Image, "/sim7/camera/image_raw", images.append,
+                                              QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     sim = SimClient(ros_client, "/sim7")
     sim.wait_ready()
+    assert ros_client.spin_until(lambda: sub.get_publisher_count() > 0)
     response = sim.reset(target=2)
     assert len(response.observation) == 42 and response.target == 2
     messages = [sim.step(np.array([0.0, 0.0, -1.0])) for _ in range(3)]
@@ -173,6 +184,10 @@ def test_params_file_namespace_and_task_switch(node_process, ros_client, tmp_pat
     assert messages[-1].header.stamp.nanosec == 150_000_000          # 3 steps at 20 Hz of simulated time
     assert ros_client.spin_until(lambda: len(sim.summaries) == 1)
     assert (sim.summaries[0].length, sim.summaries[0].success) == (3, False)
+    # 10 images per simulated second at 20 Hz control: one every other step of simulated time
+    assert ros_client.spin_until(lambda: len(images) >= 1)
+    assert images[0].header.stamp.nanosec == 100_000_000
+    assert (images[-1].width, images[-1].height, images[-1].encoding, len(images[-1].data)) == (32, 24, "rgb8", 2304)
     switched = sim.reset(task="KukaReach-v0", target=1)             # auto-reset episode had no step: same id
     assert len(switched.observation) == 39 and switched.episode_id == messages[-1].episode_id + 1
     assert sim.step(np.zeros(3)).task == "KukaReach-v0"

@@ -4,7 +4,7 @@ All names are relative, so ``--ros-args -r __ns:=/sim0`` puts one simulator's
 topics under ``/sim0`` (``/clock`` excepted).
 
 Subscribed
-    ``cmd`` (geometry_msgs/TwistStamped, reliable, depth 10): tool displacement
+    ``delta_twist_cmds`` (geometry_msgs/TwistStamped, reliable, depth 10): tool displacement
     command, MoveIt Servo's delta-twist convention: ``twist.linear`` = wanted
     displacement / control period (m/s) in the world frame (``header.frame_id``
     empty or ``frame_id``); angular is ignored (the tool is held pointing down).
@@ -38,7 +38,8 @@ After an episode ends, ``auto_reset`` (default true) starts the next one at
 once; with false, the node waits for ``reset_episode`` and drops commands
 meanwhile. Every episode's layout is seeded: by the request's seed, or by a
 seed drawn from the node's generator (parameter ``seed``), so each episode
-can be reproduced in-process with ``env.reset(seed=...)`` (the seed is logged).
+can be reproduced in-process with ``env.reset(seed=...)`` (the seed is logged:
+at info level for requested episodes, at debug level for automatic resets).
 """
 from __future__ import annotations
 
@@ -151,7 +152,7 @@ class KukaSimNode(Node):
         self.pub_image = self.create_publisher(Image, "camera/image_raw", QoSProfile(
             depth=2, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)) \
             if p.publish_images else None
-        self.create_subscription(TwistStamped, "cmd", self._on_command, reliable)
+        self.create_subscription(TwistStamped, "delta_twist_cmds", self._on_command, reliable)
         self.create_service(ResetEpisode, "reset_episode", self._on_reset)
         self._new_episode(seed=-1, target=-1, evaluation=False)
         if p.mode == "realtime":
@@ -226,8 +227,11 @@ class KukaSimNode(Node):
         return response
 
     # -- episodes -----------------------------------------------------------------------------
-    def _new_episode(self, seed: int, target: int, evaluation: bool) -> str:
-        """End the current episode (if it has steps) and start a new one; returns a description."""
+    def _new_episode(self, seed: int, target: int, evaluation: bool, requested: bool = True) -> str:
+        """End the current episode (if it has steps) and start a new one; returns a description.
+
+        Requested starts (start-up, reset_episode) are logged at info level, automatic ones at debug.
+        """
         if target >= len(BLOCK_COLOURS) or target < -1:
             raise ValueError(f"target must be -1 or a block index 0..{len(BLOCK_COLOURS) - 1}, got {target}")
         self._finish_episode()
@@ -241,7 +245,10 @@ class KukaSimNode(Node):
         self._publish_state()
         message = (f"episode {self._episode_id}: {self.env.task}, target {info['target']} "
                    f"({BLOCK_COLOURS[info['target']]}), seed {seed}")
-        self.get_logger().info(message)
+        if requested:
+            self.get_logger().info(message)
+        else:
+            self.get_logger().debug(message)
         return message
 
     def _finish_episode(self, success: bool = False) -> None:
@@ -268,7 +275,7 @@ class KukaSimNode(Node):
         if terminated or truncated:
             self._finish_episode(success=info["success"])
             if self.params.auto_reset:
-                self._new_episode(seed=-1, target=-1, evaluation=False)
+                self._new_episode(seed=-1, target=-1, evaluation=False, requested=False)
 
     def _publish_state(self) -> None:
         t, frame = self._sim_time, self.params.frame_id
