@@ -53,7 +53,8 @@ def bench_fidelity(quick: bool) -> None:
         ["achieved / commanded step, 5th percentile", f"{100 * s['ratio_p5']:.2f}%"],
         ["achieved / commanded step, worst probe", f"{100 * s['ratio_min']:.2f}%"],
         ["probes below 90%", f"{100 * s['below_0.9']:.1f}%"],
-        ["off-axis error, mean", f"{1000 * s['off_axis_mean_m']:.4f} mm ({100 * s['off_axis_mean_m'] / step:.3f}% of a step)"],
+        ["off-axis error, mean",
+         f"{1000 * s['off_axis_mean_m']:.4f} mm ({100 * s['off_axis_mean_m'] / step:.3f}% of a step)"],
         ["off-axis error, worst", f"{1000 * s['off_axis_max_m']:.4f} mm"],
         ["closest approach of any joint to its limit", f"{s['min_joint_margin_rad']:.3f} rad"],
         ["worst tool point - commanded target after a step", f"{1000 * s['max_tracking_error_m']:.3f} mm"],
@@ -211,7 +212,8 @@ def bench_node(quick: bool) -> None:
     received: list[tuple[float, Transition]] = []
     sub = node.create_subscription(Transition, "transition", lambda m: received.append((time.perf_counter(), m)),
                                    QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    pub = node.create_publisher(TwistStamped, "delta_twist_cmds", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    pub = node.create_publisher(TwistStamped, "delta_twist_cmds",
+                                QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     reset = node.create_client(ResetEpisode, "reset_episode")
 
     def spin_until(predicate, timeout=30.0):
@@ -300,7 +302,8 @@ def bench_node(quick: bool) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", choices=["fidelity", "throughput", "node"], action="append")
-    parser.add_argument("--quick", action="store_true", help="fewer steps; prints only (a smoke run, not for the report)")
+    parser.add_argument("--quick", action="store_true",
+                        help="fewer steps; prints only (a smoke run, not for the report)")
     args = parser.parse_args()
     chosen = args.only or ["fidelity", "throughput", "node"]
     (ROOT / "benchmarks" / "results").mkdir(exist_ok=True)

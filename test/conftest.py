@@ -20,6 +20,20 @@ def pytest_configure(config: pytest.Config) -> None:
     os.environ["ROS_DOMAIN_ID"] = os.environ["DAC_TEST_DOMAIN_ID"]
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
+    # Torch on one thread, here and in the processes tests start: the networks are small, and on
+    # a shared 2-core machine a second OpenMP thread waiting for a busy core slows every op a
+    # hundredfold.
+    os.environ["OMP_NUM_THREADS"] = "1"
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _one_torch_thread():
+    import torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
 
 
 @pytest.fixture

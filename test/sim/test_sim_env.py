@@ -48,7 +48,8 @@ def test_make_exposes_contract_attributes(task, dim):
     try:
         base = env.unwrapped
         assert base.task == base.task_name == task
-        assert (base.max_step, base.control_hz, base.max_episode_steps) == (0.02, 20.0, {"KukaReach-v0": 50}.get(task, 100))
+        limit = 50 if task == "KukaReach-v0" else 100
+        assert (base.max_step, base.control_hz, base.max_episode_steps) == (0.02, 20.0, limit)
         obs, info = env.reset(seed=1)
         assert obs.shape == (dim,) and obs.dtype == np.float32
         assert {"success", "target"} <= set(info) and info["success"] is False

@@ -19,13 +19,14 @@ PERIOD, MAX_STEP = 0.1, 0.03
 class SimClient:
     """Test-side endpoints of one simulator: cmd publisher, transition/summary subscribers, reset client."""
 
-    def __init__(self, ros_client, namespace: str = ""):
+    def __init__(self, ros_client, proc, namespace: str = ""):
         from dac_msgs.msg import EpisodeSummary, Transition
         from dac_msgs.srv import ResetEpisode
         from geometry_msgs.msg import PoseStamped, TwistStamped
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
         self.ros = ros_client
+        self.proc = proc
         node = ros_client.node
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.transitions, self.summaries, self.poses = [], [], []
@@ -41,8 +42,8 @@ class SimClient:
     def wait_ready(self, timeout: float = 30.0) -> None:
         matched = self.ros.spin_until(lambda: self.cmd.get_subscription_count() > 0
                                       and all(s.get_publisher_count() > 0 for s in self.subs), timeout)
-        assert matched, "the simulator's topics were not discovered"
-        assert self.ros.wait_for_service(self.reset_client, timeout), "reset_episode not available"
+        assert matched, f"the simulator's topics were not discovered:\n{self.proc.log()}"
+        assert self.ros.wait_for_service(self.reset_client, timeout), f"no reset_episode:\n{self.proc.log()}"
 
     def reset(self, **fields):
         request = self._request(task=fields.get("task", ""), target=fields.get("target", -1),
@@ -63,7 +64,8 @@ class SimClient:
         """Send one command and wait for its Transition (lockstep)."""
         count = len(self.transitions)
         self.send(action)
-        assert self.ros.spin_until(lambda: len(self.transitions) > count, timeout), "no transition"
+        assert self.ros.spin_until(lambda: len(self.transitions) > count, timeout), \
+            f"no transition:\n{self.proc.log()}"
         assert len(self.transitions) == count + 1
         return self.transitions[-1]
 
@@ -75,7 +77,7 @@ def share_config() -> str:
 def test_lockstep_episode_matches_in_process_env(node_process, ros_client):
     proc = node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "--params-file", share_config(),
                         "-p", "auto_reset:=false")
-    sim = SimClient(ros_client)
+    sim = SimClient(ros_client, proc)
     sim.wait_ready()
     response = sim.reset(target=0, seed=123, evaluation=True)
     env = KukaBlockEnv()
@@ -96,7 +98,7 @@ def test_lockstep_episode_matches_in_process_env(node_process, ros_client):
             if terminated or truncated:
                 break
         assert msg.terminated and msg.reward == 1.0
-        assert ros_client.spin_until(lambda: len(sim.summaries) == 1)
+        assert ros_client.spin_until(lambda: len(sim.summaries) == 1), proc.log()
         summary = sim.summaries[0]
         assert (summary.episode_id, summary.length, summary.success, summary.target, summary.evaluation) == \
             (response.episode_id, step + 1, True, 0, True)
@@ -106,7 +108,7 @@ def test_lockstep_episode_matches_in_process_env(node_process, ros_client):
         env.close()
     # auto_reset is false: a command after the end is dropped until reset_episode.
     sim.send(np.ones(3))
-    assert ros_client.spin_until(lambda: "command dropped" in proc.log())
+    assert ros_client.spin_until(lambda: "command dropped" in proc.log()), proc.log()
     second = sim.reset()
     assert second.episode_id == response.episode_id + 1
     assert sim.step(np.zeros(3)).step == 0
@@ -116,7 +118,7 @@ def test_lockstep_episode_matches_in_process_env(node_process, ros_client):
 
 def test_bad_commands_never_step_and_node_survives(node_process, ros_client):
     proc = node_process("dac_kuka_sim", "kuka_sim")
-    sim = SimClient(ros_client)
+    sim = SimClient(ros_client, proc)
     sim.wait_ready()
     sim.reset(seed=1)
     sim.send(linear=(math.nan, 0.0, 0.0))
@@ -126,10 +128,10 @@ def test_bad_commands_never_step_and_node_survives(node_process, ros_client):
     msg = sim.step(np.array([2.0, 0.0, -0.5]))            # 2x the maximum: clipped, applied
     assert msg.step == 0 and len(sim.transitions) == 1
     np.testing.assert_array_equal(conversions.transition_arrays(msg)[1], np.array([1.0, 0.0, -0.5], np.float32))
-    assert ros_client.spin_until(lambda: proc.log().count("command rejected") >= 1)
+    assert ros_client.spin_until(lambda: proc.log().count("command rejected") >= 1), proc.log()
     assert proc.alive()
     sim.reset()                                           # ends the 1-step episode: summarised as unfinished
-    assert ros_client.spin_until(lambda: len(sim.summaries) == 1)
+    assert ros_client.spin_until(lambda: len(sim.summaries) == 1), proc.log()
     assert (sim.summaries[0].length, sim.summaries[0].success, sim.summaries[0].episode_id) == (1, False, 0)
     assert proc.stop() == 0, proc.log()
     assert "4 commands rejected" in proc.log()
@@ -137,20 +139,20 @@ def test_bad_commands_never_step_and_node_survives(node_process, ros_client):
 
 def test_realtime_stale_command_means_zero_motion(node_process, ros_client):
     proc = node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=realtime",
-                        "-p", "command_timeout:=0.25", "-p", "max_episode_steps:=400")
-    sim = SimClient(ros_client)
+                        "-p", "command_timeout:=0.5", "-p", "max_episode_steps:=400")
+    sim = SimClient(ros_client, proc)
     sim.wait_ready()
-    assert ros_client.spin_until(lambda: len(sim.transitions) >= 2)   # it steps on its own, with zero action
+    assert ros_client.spin_until(lambda: len(sim.transitions) >= 2), proc.log()  # it steps on its own
     assert not np.any(conversions.transition_arrays(sim.transitions[-1])[1])
     sim.send(np.array([0.0, 1.0, 0.0]))                             # one command, then silence
     moving = lambda m: conversions.transition_arrays(m)[1][1] == 1.0  # noqa: E731
-    assert ros_client.spin_until(lambda: any(moving(m) for m in sim.transitions))
+    assert ros_client.spin_until(lambda: any(moving(m) for m in sim.transitions)), proc.log()
     first = next(i for i, m in enumerate(sim.transitions) if moving(m))
-    assert ros_client.spin_until(lambda: len(sim.transitions) >= first + 12)
-    after = sim.transitions[first:first + 12]
+    assert ros_client.spin_until(lambda: len(sim.transitions) >= first + 14), proc.log()
+    after = sim.transitions[first:first + 14]
     actions = np.array([conversions.transition_arrays(m)[1] for m in after])
     moved = [i for i, a in enumerate(actions) if a[1] == 1.0]
-    assert moved == list(range(len(moved))) and 1 <= len(moved) <= 4    # ~0.25 s at 10 Hz, then stale
+    assert moved == list(range(len(moved))) and 1 <= len(moved) <= 7    # ~0.5 s at 10 Hz, then stale
     assert not np.any(actions[len(moved):])
     ee = np.array([conversions.transition_arrays(m)[2][27:30] for m in after]) * 0.1   # next ee_pos, metres
     start = conversions.transition_arrays(after[0])[0][27:30] * 0.1
@@ -174,18 +176,18 @@ def test_params_file_namespace_and_task_switch(node_process, ros_client, tmp_pat
     images = []
     sub = ros_client.node.create_subscription(Image, "/sim7/camera/image_raw", images.append,
                                               QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-    sim = SimClient(ros_client, "/sim7")
+    sim = SimClient(ros_client, proc, "/sim7")
     sim.wait_ready()
-    assert ros_client.spin_until(lambda: sub.get_publisher_count() > 0)
+    assert ros_client.spin_until(lambda: sub.get_publisher_count() > 0), proc.log()
     response = sim.reset(target=2)
     assert len(response.observation) == 42 and response.target == 2
     messages = [sim.step(np.array([0.0, 0.0, -1.0])) for _ in range(3)]
     assert [m.truncated for m in messages] == [False, False, True] and messages[0].task == "KukaPushNext-v0"
     assert messages[-1].header.stamp.nanosec == 150_000_000          # 3 steps at 20 Hz of simulated time
-    assert ros_client.spin_until(lambda: len(sim.summaries) == 1)
+    assert ros_client.spin_until(lambda: len(sim.summaries) == 1), proc.log()
     assert (sim.summaries[0].length, sim.summaries[0].success) == (3, False)
     # 10 images per simulated second at 20 Hz control: one every other step of simulated time
-    assert ros_client.spin_until(lambda: len(images) >= 1)
+    assert ros_client.spin_until(lambda: len(images) >= 1), proc.log()
     assert images[0].header.stamp.nanosec == 100_000_000
     assert (images[-1].width, images[-1].height, images[-1].encoding, len(images[-1].data)) == (32, 24, "rgb8", 2304)
     switched = sim.reset(task="KukaReach-v0", target=1)             # auto-reset episode had no step: same id

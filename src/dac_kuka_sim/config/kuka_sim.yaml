@@ -15,6 +15,7 @@ kuka_sim:
     auto_reset: true          # start the next episode as soon as one ends
     reject_ratio: 10.0        # reject commands asking for more than this x the maximum step
     frame_id: world           # frame of published poses; commands must use it or leave it empty
+    publish_clock: true       # publish /clock; with several simulators keep it on for one only
     publish_images: false     # publish camera/image_raw (rgb8)
     image_rate: 2.0           # images per second of simulated time
     image_width: 320

@@ -60,7 +60,7 @@ class KukaBlockEnv(gym.Env):
         self.scene = KukaScene(self.config)
         self._workspace_centre = 0.5 * (self.scene.workspace_low + self.scene.workspace_high)
         self._goal = Goal(-1)
-        self._task_vector = self.task_def.task_vector(Goal(0, 1))
+        self._task_vector = np.zeros(0, np.float32)   # set by reset()
         self._tool_pos = np.zeros(3)
         self._block_pos = np.zeros((3, 3))
         self._obs = np.zeros(self.layout.dim, np.float32)

@@ -107,7 +107,8 @@ class PushNextExpert(ScriptedExpert):
         along = float(tool_from_block @ direction)
         lateral = tool_from_block - along * direction
         to_approach = push[:2] - PUSH_APPROACH_DISTANCE * direction   # to the spot behind the block
-        if height < PUSH_HEIGHT + 0.008 and np.linalg.norm(lateral) < 0.02 and -PUSH_APPROACH_DISTANCE - 0.02 < along < -0.04:
+        lowered = height < PUSH_HEIGHT + 0.008
+        if lowered and np.linalg.norm(lateral) < 0.02 and -PUSH_APPROACH_DISTANCE - 0.02 < along < -0.04:
             xy = PUSH_SPEED * direction - 0.5 * lateral
             return self._move(np.array([xy[0], xy[1], PUSH_HEIGHT - height]))
         if np.linalg.norm(to_approach) < 0.01:

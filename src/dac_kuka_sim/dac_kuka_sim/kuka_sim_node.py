@@ -4,8 +4,8 @@ All names are relative, so ``--ros-args -r __ns:=/sim0`` puts one simulator's
 topics under ``/sim0`` (``/clock`` excepted).
 
 Subscribed
-    ``delta_twist_cmds`` (geometry_msgs/TwistStamped, reliable, depth 10): tool displacement
-    command, MoveIt Servo's delta-twist convention: ``twist.linear`` = wanted
+    ``delta_twist_cmds`` (geometry_msgs/TwistStamped, reliable, depth 10): tool
+    displacement command, MoveIt Servo's delta-twist convention: ``twist.linear`` = wanted
     displacement / control period (m/s) in the world frame (``header.frame_id``
     empty or ``frame_id``); angular is ignored (the tool is held pointing down).
     Rejected, with a throttled warning and no step: non-finite values, another
@@ -18,7 +18,9 @@ Published (reliable)
     ``ee_pose`` (geometry_msgs/PoseStamped): the tool point and orientation.
     ``block_poses`` (geometry_msgs/PoseArray): the blocks, index order (red, green, blue).
     ``joint_states`` (sensor_msgs/JointState): the 7 IIWA joints.
-    ``/clock`` (rosgraph_msgs/Clock): simulated time (control steps x control period).
+    ``/clock`` (rosgraph_msgs/Clock): simulated time (control steps x control period);
+    absolute, so with several simulators set ``publish_clock`` false on all but one
+    (or remap ``/clock``).
     ``camera/image_raw`` (sensor_msgs/Image, rgb8): only with ``publish_images``,
     at ``image_rate`` Hz of simulated time.
 Served
@@ -72,7 +74,7 @@ WARN_EVERY_S = 5.0
 
 @dataclass(frozen=True)
 class Parameters:
-    """The node's parameters (name, default, description): declared, then read once at start-up."""
+    """The node's parameters and their defaults (descriptions in DESCRIPTIONS), read once at start-up."""
 
     task: str = "KukaReach-v0"
     mode: str = "lockstep"
@@ -85,6 +87,7 @@ class Parameters:
     auto_reset: bool = True
     reject_ratio: float = 10.0
     frame_id: str = "world"
+    publish_clock: bool = True
     publish_images: bool = False
     image_rate: float = 2.0
     image_width: int = 320
@@ -105,6 +108,8 @@ DESCRIPTIONS = {
     "auto_reset": "Start the next episode as soon as one ends (else wait for reset_episode).",
     "reject_ratio": "Reject commands with a component above this multiple of the maximum step.",
     "frame_id": "World frame name: header frame of published poses; commands must use it (or leave it empty).",
+    "publish_clock": "Publish /clock (simulated time). With several simulators, keep it on for one only "
+                     "(or remap /clock per simulator).",
     "publish_images": "Publish camera/image_raw (rgb8).",
     "image_rate": "Camera images per second of simulated time.",
     "image_width": "Camera image width, pixels.",
@@ -133,7 +138,6 @@ class KukaSimNode(Node):
         self._sim_time = 0.0
         self._next_image_time = 0.0
         self._episode_id = 0
-        self._episode_started = False  # becomes True at the first episode's start
         self._steps = 0
         self._return = 0.0
         self._evaluation = False
@@ -148,7 +152,7 @@ class KukaSimNode(Node):
         self.pub_ee = self.create_publisher(PoseStamped, "ee_pose", reliable)
         self.pub_blocks = self.create_publisher(PoseArray, "block_poses", reliable)
         self.pub_joints = self.create_publisher(JointState, "joint_states", reliable)
-        self.pub_clock = self.create_publisher(ClockMsg, "/clock", reliable)
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", reliable) if p.publish_clock else None
         self.pub_image = self.create_publisher(Image, "camera/image_raw", QoSProfile(
             depth=2, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)) \
             if p.publish_images else None
@@ -235,12 +239,11 @@ class KukaSimNode(Node):
         if target >= len(BLOCK_COLOURS) or target < -1:
             raise ValueError(f"target must be -1 or a block index 0..{len(BLOCK_COLOURS) - 1}, got {target}")
         self._finish_episode()
-        if self._episode_started and self._steps > 0:
+        if self._steps > 0:
             self._episode_id += 1
         if seed < 0:
             seed = int(self._seeds.integers(2**31))
         _, info = self.env.reset(seed=seed, options={"target": target})
-        self._episode_started = True
         self._steps, self._return, self._evaluation, self._episode_over = 0, 0.0, evaluation, False
         self._publish_state()
         message = (f"episode {self._episode_id}: {self.env.task}, target {info['target']} "
@@ -253,7 +256,7 @@ class KukaSimNode(Node):
 
     def _finish_episode(self, success: bool = False) -> None:
         """Publish the summary of the current episode, if it has steps and was not summarised yet."""
-        if not self._episode_started or self._steps == 0 or self._episode_over:
+        if self._steps == 0 or self._episode_over:
             return
         self._episode_over = True
         self.pub_summary.publish(conversions.episode_summary(
@@ -278,17 +281,21 @@ class KukaSimNode(Node):
                 self._new_episode(seed=-1, target=-1, evaluation=False, requested=False)
 
     def _publish_state(self) -> None:
+        """Publish the state topics that have subscribers (building unheard messages costs a tenth of a step)."""
         t, frame = self._sim_time, self.params.frame_id
         scene = self.env.scene
-        tool_pos, tool_quat = scene.tool_pose()
-        block_pos, block_quat = scene.block_poses()
-        self.pub_ee.publish(conversions.pose_stamped(t, frame, tool_pos, tool_quat))
-        self.pub_blocks.publish(conversions.pose_array(t, frame, block_pos, block_quat))
-        self.pub_joints.publish(conversions.joint_state(t, JOINT_NAMES, *scene.joint_states()))
-        self.pub_clock.publish(conversions.clock(t))
+        if self.pub_ee.get_subscription_count():
+            self.pub_ee.publish(conversions.pose_stamped(t, frame, *scene.tool_pose()))
+        if self.pub_blocks.get_subscription_count():
+            self.pub_blocks.publish(conversions.pose_array(t, frame, *scene.block_poses()))
+        if self.pub_joints.get_subscription_count():
+            self.pub_joints.publish(conversions.joint_state(t, JOINT_NAMES, *scene.joint_states()))
+        if self.pub_clock is not None and self.pub_clock.get_subscription_count():
+            self.pub_clock.publish(conversions.clock(t))
         if self.pub_image is not None and t >= self._next_image_time:
             self._next_image_time = t + 1.0 / self.params.image_rate
-            self.pub_image.publish(conversions.image(t, frame, self.env.render()))
+            if self.pub_image.get_subscription_count():
+                self.pub_image.publish(conversions.image(t, frame, self.env.render()))
 
     def close(self) -> None:
         message = f"stopping after {self._counts['steps']} steps ({self._counts['rejected']} commands rejected)"

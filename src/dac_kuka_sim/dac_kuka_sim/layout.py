@@ -86,9 +86,13 @@ class ObservationLayout:
     task: str
     fields: tuple[Field, ...]
     _index: dict[str, Field] = field(init=False, repr=False, compare=False)
+    _bounds: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_index", {f.name: f for f in self.fields})
+        low = np.concatenate([np.full(f.size, f.low, np.float32) for f in self.fields])
+        high = np.concatenate([np.full(f.size, f.high, np.float32) for f in self.fields])
+        object.__setattr__(self, "_bounds", (low, high))
 
     @property
     def dim(self) -> int:
@@ -116,9 +120,7 @@ class ObservationLayout:
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-entry ``(low, high)`` float32 arrays (the observation space's bounds)."""
-        low = np.concatenate([np.full(f.size, f.low, np.float32) for f in self.fields])
-        high = np.concatenate([np.full(f.size, f.high, np.float32) for f in self.fields])
-        return low, high
+        return self._bounds[0].copy(), self._bounds[1].copy()
 
     def encode(self, tool_pos: np.ndarray, tool_rot6: np.ndarray, block_pos: np.ndarray,
                block_rot6: np.ndarray, workspace_centre: np.ndarray, task_vector: np.ndarray) -> np.ndarray:
@@ -135,10 +137,9 @@ class ObservationLayout:
             ``(dim,)`` float32, clipped to :meth:`bounds`.
         """
         rel = (np.asarray(block_pos, np.float64) - tool_pos) / POSITION_SCALE
-        per_block = np.concatenate([np.clip(rel, -POSITION_BOUND, POSITION_BOUND), block_rot6], axis=1)
-        ee = np.clip((np.asarray(tool_pos, np.float64) - workspace_centre) / POSITION_SCALE,
-                     -POSITION_BOUND, POSITION_BOUND)
-        return np.concatenate([per_block.ravel(), ee, tool_rot6, task_vector]).astype(np.float32)
+        ee = (np.asarray(tool_pos, np.float64) - workspace_centre) / POSITION_SCALE
+        obs = np.concatenate([np.concatenate([rel, block_rot6], axis=1).ravel(), ee, tool_rot6, task_vector])
+        return np.clip(obs.astype(np.float32), *self._bounds)
 
     def markdown_table(self) -> str:
         """The layout as a Markdown table (indices, name, unit, frame, meaning)."""

@@ -76,7 +76,7 @@ class KukaScene:
             raise RuntimeError("gui=True needs a display (DISPLAY is not set)")
         self.client = p.connect(p.GUI if config.gui else p.DIRECT)
         if self.client < 0:
-            raise RuntimeError("could not connect to pybullet" + (" (GUI: is a display available?)" if config.gui else ""))
+            raise RuntimeError("could not connect to pybullet" + (" GUI" if config.gui else ""))
         c = self.client
         try:
             p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=c)
@@ -85,7 +85,8 @@ class KukaScene:
             p.setGravity(0.0, 0.0, -9.81, physicsClientId=c)
             if config.gui:
                 p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=c)
-                p.resetDebugVisualizerCamera(CAMERA_DISTANCE, CAMERA_YAW, CAMERA_PITCH, CAMERA_TARGET, physicsClientId=c)
+                p.resetDebugVisualizerCamera(CAMERA_DISTANCE, CAMERA_YAW, CAMERA_PITCH, CAMERA_TARGET,
+                                             physicsClientId=c)
             p.loadURDF("plane.urdf", [0.0, 0.0, FLOOR_Z], useFixedBase=True, physicsClientId=c)
             self.table = p.loadURDF("table/table.urdf", TABLE_POSITION, useFixedBase=True, physicsClientId=c)
             self.kuka = p.loadURDF("kuka_iiwa/model.urdf", [0.0, 0.0, 0.0], useFixedBase=True, physicsClientId=c)

@@ -71,7 +71,8 @@ class Task:
         self.config = config
         self.layout = observation_layout(self.name)
 
-    def sample(self, rng: np.random.Generator, options: Mapping[str, Any] | None) -> tuple[np.ndarray, np.ndarray, Goal]:
+    def sample(self, rng: np.random.Generator,
+               options: Mapping[str, Any] | None) -> tuple[np.ndarray, np.ndarray, Goal]:
         """Draw ``(block_xy (NUM_BLOCKS, 2), block_yaw (NUM_BLOCKS,), goal)`` for a new episode."""
         raise NotImplementedError
 

@@ -37,11 +37,12 @@ def build_parser() -> argparse.ArgumentParser:
     task.add_argument("--env-kwargs", default="{}", help="JSON object of keyword arguments for the environment")
     task.add_argument("--demos", type=int, default=20, help="number of demonstration episodes")
     task.add_argument("--demo-source", default="scripted",
-                      help="'scripted' (the task's scripted expert) or a file of episodes saved with "
+                      help="'scripted' (the task's scripted expert); recorded bags (a bag, a session directory "
+                           "or a glob; successful episodes of --task); or a .pt file of episodes saved with "
                            "torch.save (a list of dicts with observations/actions/next_observations/"
                            "terminated/truncated)")
-    task.add_argument("--demo-noise", type=float, default=None,
-                      help="action noise of the scripted expert (default: the simulator's)")
+    task.add_argument("--demo-noise", type=float, default=0.1,
+                      help="std of the Gaussian action noise of the scripted expert (noisy demonstrations)")
     task.add_argument("--demo-seed", type=int, default=None, help="seed of the demonstrations (default: --seed)")
     task.add_argument("--subsampling", type=int, default=None,
                       help="keep every N-th expert step (default: 1 for the Kuka and toy tasks, as the paper "
@@ -106,12 +107,16 @@ def load_demonstrations(task: str, source: str, count: int, noise: float | None,
     """Demonstrations as core :class:`~dac_ros.core.episodes.Episode` objects."""
     from dac_ros.core.episodes import Episode
 
-    if source != "scripted":
+    if source.endswith(".pt"):
         import torch
 
         episodes = torch.load(source, weights_only=True)
         return [Episode.from_dict({k: (v.numpy() if hasattr(v, "numpy") else v) for k, v in d.items()})
                 for d in episodes[:count]]
+    if source != "scripted":  # recorded bags (dac_ros.bags): a bag, a session directory or a glob
+        from dac_ros.bags import load_demonstrations as load_bags
+
+        return load_bags(source, task)[:count]
     if task == TOY_TASK:
         from dac_ros.core.toy import point_reach_demonstrations
 
@@ -204,6 +209,8 @@ def default_run_dir(settings: dict[str, Any]) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``dac_train``; returns the exit status (0 on Ctrl-C, after a checkpoint)."""
+    # Raise KeyboardInterrupt on SIGINT even when started with SIGINT ignored (a background job).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         args = build_parser().parse_args(argv)
         return _train(args)

@@ -104,6 +104,7 @@ class DACAgent:
         self.env_steps = 0  # environment steps observed
         self.episodes = 0  # episodes ended
         self.td3_steps = 0  # critic updates
+        self.actor_steps = 0  # actor updates
         self.discriminator_steps = 0
         self._episode_steps = 0  # steps of the episode in progress
         self._owed = 0.0  # updates booked by the schedule, not yet run
@@ -185,9 +186,10 @@ class DACAgent:
         """``(obs_dim,)`` raw observation -> ``(act_dim,)`` float32 action in ``[-1, 1]``.
 
         With ``explore``: uniformly random during the first ``start_steps`` environment
-        steps, then the policy plus ``N(0, exploration_noise)``, clipped.
+        steps and until the actor's first update (see ``actor_warmup_updates``), then the
+        policy plus ``N(0, exploration_noise)``, clipped.
         """
-        if explore and self.env_steps < self.config.start_steps:
+        if explore and (self.env_steps < self.config.start_steps or self.actor_steps == 0):
             return self.rng.uniform(-1.0, 1.0, self.act_dim).astype(np.float32)
         x = torch.from_numpy(self._preprocess(add_indicator(np.asarray(obs, np.float32)[None])))
         action = self.actor(x)[0].numpy()
@@ -204,6 +206,8 @@ class DACAgent:
     def update(self, num_updates: int | None = None) -> dict[str, float]:
         """Run ``num_updates`` (default: the booked ones) discriminator steps, then as many TD3 steps.
 
+        Updates run here count against the booked ones (a caller may run them in chunks).
+
         Returns:
             Means over this call of the statistics of each step (empty if nothing ran):
             ``disc_loss``, ``disc_gp``, ``expert_logit``, ``policy_logit``, ``logit_spread``
@@ -213,7 +217,8 @@ class DACAgent:
         """
         if num_updates is None:
             num_updates = int(self._owed)
-            self._owed -= num_updates
+        # Explicit updates use up booked ones first, so a caller can run the owed work in chunks.
+        self._owed = max(0.0, self._owed - num_updates)
         if num_updates <= 0 or len(self.replay) == 0:
             return {}
         if self.config.imitation and self.expert is None:
@@ -227,7 +232,7 @@ class DACAgent:
         out = stats.means()
         if self.config.absorbing and self.discriminator is not None:
             out.update(self.absorbing_values())
-        out.update(td3_steps=self.td3_steps, discriminator_steps=self.discriminator_steps,
+        out.update(td3_steps=self.td3_steps, actor_steps=self.actor_steps, discriminator_steps=self.discriminator_steps,
                    env_steps=self.env_steps, actor_lr=self.actor_optimizer.param_groups[0]["lr"])
         return out
 
@@ -312,6 +317,7 @@ class DACAgent:
             if cfg.actor_grad_clip > 0:
                 torch.nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.actor_grad_clip, foreach=True)
             self.actor_optimizer.step()
+            self.actor_steps += 1
             stats.add(actor_loss=actor_loss.detach())
         losses.polyak_update_(self._target_params, self._online_params, cfg.tau)
 
@@ -353,6 +359,7 @@ class DACAgent:
             "actor_optimizer": self.actor_optimizer.state_dict(),
             "critic_optimizer": self.critic_optimizer.state_dict(),
             "counters": {"env_steps": self.env_steps, "episodes": self.episodes, "td3_steps": self.td3_steps,
+                         "actor_steps": self.actor_steps,
                          "discriminator_steps": self.discriminator_steps,
                          "episode_steps": self._episode_steps, "owed": self._owed},
             "torch_rng": self.generator.get_state(),
@@ -393,6 +400,7 @@ class DACAgent:
         c = state["counters"]
         self.env_steps, self.episodes = int(c["env_steps"]), int(c["episodes"])
         self.td3_steps, self.discriminator_steps = int(c["td3_steps"]), int(c["discriminator_steps"])
+        self.actor_steps = int(c["actor_steps"])
         self._episode_steps, self._owed = int(c["episode_steps"]), float(c["owed"])
         self.generator.set_state(state["torch_rng"])
         self.rng.bit_generator.state = state["numpy_rng"]

@@ -1,0 +1,130 @@
+"""DAC and the biased variants on Kuka-Reach (or Kuka-PushNext) from scripted noisy demonstrations.
+
+    python benchmarks/bench_dac_kuka.py                                   # Reach, 20 demos, 3 seeds, 5k steps
+    python benchmarks/bench_dac_kuka.py --task KukaPushNext-v0 --demos 50 --steps 200000 --variants dac gail logd
+
+For each variant and seed: the evaluation success curve (``--eval-episodes`` noise-free
+episodes on fixed, varied reset seeds; every ``--dense-eval-every`` steps until
+``--dense-eval-until``, then every ``--eval-every``), the first evaluation at which success
+reached 90 %, and the discriminator's reward scale (logit spread between expert and policy
+batches, learned absorbing-state reward, value estimates), averaged over the last 20
+training episodes. BC is trained on the same demonstrations and evaluated on the same
+episodes (its x axis is gradient steps). Demonstrations are not subsampled (the paper's
+Kuka setting). Curves: mean and half a standard deviation over seeds.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from report import markdown_table, write_section  # noqa: E402
+
+from dac_ros.core import AgentConfig, BCAgent, DACAgent, DiscriminatorConfig, variant  # noqa: E402
+from dac_ros.core.training import LoopConfig, TrainingLoop, first_step_reaching, train_bc  # noqa: E402
+from dac_ros.plotting import plot_seed_curves  # noqa: E402
+from dac_ros.train_cli import load_demonstrations, make_env  # noqa: E402
+
+SCALE_KEYS = ["logit_spread", "expert_logit", "policy_logit", "absorbing_reward", "absorbing_q", "q", "reward"]
+
+
+def run(name: str, task: str, seed: int, demos: list, cfg: LoopConfig, base: AgentConfig) -> dict[str, Any]:
+    """One variant, one seed: evaluation rows and the reward-scale statistics."""
+    env, eval_env = make_env(task, {}), make_env(task, {})
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    if name == "bc":
+        agent = BCAgent(obs_dim, act_dim, expert_episodes=demos, subsampling=base.subsampling, seed=seed)
+        return {"evals": train_bc(agent, eval_env, cfg), "x_key": "bc_steps"}
+    agent = DACAgent(obs_dim, act_dim, variant(name, base), demos, seed=seed)
+    episodes: list[dict[str, Any]] = []
+    evals = TrainingLoop(agent, env, eval_env, cfg, on_episode=episodes.append).run()
+    tail = [e for e in episodes if "critic_loss" in e][-20:]
+    scale = {k: float(np.mean([e[k] for e in tail])) for k in SCALE_KEYS if tail and all(k in e for e in tail)}
+    return {"evals": evals, "x_key": "env_steps", "scale": scale,
+            "train_success_last50": float(np.mean([e["success"] for e in episodes[-50:]])),
+            "spread_curve": [(e["env_steps"], e["logit_spread"]) for e in episodes if "logit_spread" in e][::5]}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--task", default="KukaReach-v0")
+    parser.add_argument("--demos", type=int, default=20)
+    parser.add_argument("--demo-noise", type=float, default=0.1)
+    parser.add_argument("--variants", nargs="+", default=["dac", "gail", "logd", "bc"])
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--steps", type=int, default=5000)
+    parser.add_argument("--eval-every", type=int, default=1000)
+    parser.add_argument("--dense-eval-every", type=int, default=250)
+    parser.add_argument("--dense-eval-until", type=int, default=5000)
+    parser.add_argument("--eval-episodes", type=int, default=50)
+    parser.add_argument("--normalize-obs", action="store_true")
+    parser.add_argument("--disc-lr", type=float, default=1e-3)
+    parser.add_argument("--name", default=None, help="report section name (default: dac_<task>)")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+
+    base = AgentConfig(subsampling=1, normalize_observations=args.normalize_obs,
+                       discriminator=DiscriminatorConfig(lr=args.disc_lr))
+    cfg = LoopConfig(total_steps=args.steps, eval_every=args.eval_every, dense_eval_every=args.dense_eval_every,
+                     dense_eval_until=args.dense_eval_until, eval_episodes=args.eval_episodes)
+    results: dict[str, list[dict[str, Any]]] = {v: [] for v in args.variants}
+    for seed in range(args.seeds):
+        demos = load_demonstrations(args.task, "scripted", args.demos, args.demo_noise, seed, {})
+        for name in args.variants:
+            start = time.perf_counter()
+            out = run(name, args.task, seed, demos, cfg.__class__(**{**cfg.__dict__, "train_seed": seed * 100_003}),
+                      base)
+            out["seconds"] = time.perf_counter() - start
+            results[name].append(out)
+            last = out["evals"][-1]["success_rate"]
+            print(f"{name} seed {seed}: final success {last:.2f}, to 90%: "
+                  f"{first_step_reaching(out['evals'], 'success_rate', 0.9)}, {out['seconds']:.0f} s", flush=True)
+
+    slug = args.name or f"dac_{args.task.lower().replace('-', '_')}"
+    plots = Path(__file__).resolve().parent / "plots"
+    plot = plots / f"{slug}.png"
+    env_curves = {n: [([r["env_steps"] for r in o["evals"]], [r["success_rate"] for r in o["evals"]]) for o in rs]
+                  for n, rs in results.items() if n != "bc"}
+    if "bc" in results:  # BC never touches the environment: its final success as a flat line
+        finals = [o["evals"][-1]["success_rate"] for o in results["bc"]]
+        env_curves[f"BC (final, {args.steps} grad steps)"] = [([0, args.steps], [f, f]) for f in finals]
+    plot_seed_curves(env_curves, plot, f"{args.task}, {args.demos} scripted demos (noise {args.demo_noise})",
+                     "evaluation success rate", hline=0.9)
+
+    rows = []
+    for name, rs in results.items():
+        reach = [first_step_reaching(o["evals"], "success_rate", 0.9) for o in rs]
+        finals = [o["evals"][-1]["success_rate"] for o in rs]
+        peaks = [max(r["success_rate"] for r in o["evals"]) for o in rs]
+        scale = [o.get("scale", {}) for o in rs]
+
+        def fmt(key: str) -> str:
+            vals = [s[key] for s in scale if key in s]
+            return ", ".join(f"{v:.2f}" for v in vals) if vals else "-"
+
+        rows.append([name, ", ".join("never" if r is None else str(r) for r in reach),
+                     ", ".join(f"{f:.2f}" for f in finals), ", ".join(f"{p:.2f}" for p in peaks),
+                     fmt("logit_spread"), fmt("absorbing_reward"), fmt("q"),
+                     f"{np.median([o['seconds'] for o in rs]):.0f}"])
+    body = (f"Command: `python benchmarks/bench_dac_kuka.py --task {args.task} --demos {args.demos} --steps {args.steps} "
+            f"--seeds {args.seeds} --variants {' '.join(args.variants)}"
+            + (" --normalize-obs" if args.normalize_obs else "") + (f" --disc-lr {args.disc_lr}" if args.disc_lr != 1e-3 else "")
+            + f"`. {args.demos} scripted demonstrations per seed (noise {args.demo_noise}, not subsampled), paper "
+            f"settings otherwise; evaluation: {args.eval_episodes} noise-free episodes on fixed varied seeds, every "
+            f"{args.dense_eval_every} steps until {args.dense_eval_until}, then every {args.eval_every}.\n\n"
+            + markdown_table(["variant", "env steps to 90 % (per seed)", "final success", "peak success",
+                              "logit spread E-P (last 20 episodes)", "r(s_a)", "mean Q", "wall s/run"], rows)
+            + f"\n\n![success curves](plots/{plot.name})")
+    raw = {n: [{k: v for k, v in o.items()} for o in rs] for n, rs in results.items()}
+    write_section(slug, f"DAC and variants on {args.task}", body, {"args": vars(args), "results": raw})
+    print(body)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,77 @@
+"""The loop and the trainer CLI: a short run improves over its start; run directories resume."""
+import json
+
+import numpy as np
+import torch
+
+from dac_ros.core import AgentConfig, DACAgent, TD3Config, variant
+from dac_ros.core.config import DiscriminatorConfig
+from dac_ros.core.evaluation import evaluate
+from dac_ros.core.toy import PointReach, point_reach_demonstrations
+from dac_ros.core.training import LoopConfig, TrainingLoop, first_step_reaching, next_eval_step
+from dac_ros.train_cli import main
+
+
+def test_short_dac_training_improves_over_the_start():
+    demos = point_reach_demonstrations(10, seed=0)
+    cfg = variant("dac", AgentConfig(subsampling=1, start_steps=300,
+                                     td3=TD3Config(actor_hidden=(64, 64), critic_hidden=(64, 64)),
+                                     discriminator=DiscriminatorConfig(hidden=(32, 32))))
+    agent = DACAgent(PointReach.obs_dim, PointReach.act_dim, cfg, demos, seed=0)
+
+    def distance() -> float:  # mean final distance to the goal over fixed episodes
+        env, out = PointReach(), []
+        for i in range(20):
+            obs, _ = env.reset(seed=500 + i)
+            done = False
+            while not done:
+                obs, _, term, trunc, _ = env.step(agent.act(obs, explore=False))
+                done = term or trunc
+            out.append(np.linalg.norm(obs[2:]))
+        return float(np.mean(out))
+
+    before = distance()
+    TrainingLoop(agent, PointReach(), PointReach(),
+                 LoopConfig(total_steps=1500, eval_every=1500, dense_eval_until=0, eval_episodes=5)).run()
+    after = distance()
+    assert after < 0.6 * before, (before, after)
+
+
+def test_eval_schedule_is_dense_early():
+    cfg = LoopConfig(eval_every=1000, dense_eval_every=250, dense_eval_until=1000)
+    assert [next_eval_step(s, cfg) for s in (0, 249, 250, 999, 1000, 1500)] == [250, 250, 500, 1000, 2000, 2000]
+    assert first_step_reaching([{"env_steps": 5, "s": 0.5}, {"env_steps": 9, "s": 0.95}], "s", 0.9) == 9
+
+
+def test_evaluation_counts_success_and_return():
+    env = PointReach()
+    toward_goal = lambda obs: np.clip(obs[2:] / env.step_size, -1, 1)  # noqa: E731
+    result = evaluate(env, toward_goal, episodes=5, seed=0)
+    assert result.success_rate == 1.0 and result.mean_return == 1.0
+    assert result.normalized_return(0.0, 1.0) == 1.0
+
+
+def test_trainer_writes_a_run_directory_and_resumes(tmp_path):
+    run = tmp_path / "run"
+    common = ["--task", "point-reach", "--hidden", "32,32", "--disc-hidden", "16,16", "--start-steps", "50",
+              "--eval-episodes", "3", "--eval-every", "100", "--dense-eval-until", "0", "--no-progress"]
+    assert main([*common, "--steps", "120", "--run-dir", str(run), "--demos", "3"]) == 0
+    config = json.loads((run / "config.json").read_text())
+    assert config["algo"] == "dac" and config["demos"]["subsampling"] == 1
+    assert (run / "curve.png").stat().st_size > 0
+    state = torch.load(run / "checkpoints" / "latest.pt", weights_only=True)  # no code executed on load
+    assert state["counters"]["env_steps"] == 120
+    assert main(["--resume", str(run), "--steps", "200", "--no-progress"]) == 0
+    state = torch.load(run / "checkpoints" / "latest.pt", weights_only=True)
+    assert state["counters"]["env_steps"] == 200
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert {"eval", "episode"} <= {r["kind"] for r in rows}
+    assert max(r["env_steps"] for r in rows if r["kind"] == "eval") == 200
+
+
+def test_trainer_runs_behavioural_cloning(tmp_path):
+    run = tmp_path / "bc"
+    assert main(["--task", "point-reach", "--algo", "bc", "--steps", "50", "--hidden", "16,16", "--demos", "3",
+                 "--eval-every", "25", "--dense-eval-until", "0", "--eval-episodes", "2", "--run-dir", str(run),
+                 "--no-progress"]) == 0
+    assert torch.load(run / "checkpoints" / "latest.pt", weights_only=True)["kind"] == "bc"

@@ -1,0 +1,137 @@
+"""The online learner's logic, driven by in-process simulators (no ROS): it must learn exactly
+as the in-process trainer does when it runs one simulator with no update lag."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dac_ros.core.agent import DACAgent
+from dac_ros.core.config import AgentConfig, TD3Config, variant
+from dac_ros.core.toy import PointReach, point_reach_demonstrations
+from dac_ros.core.training import LoopConfig, TrainingLoop
+from dac_ros.learner import Command, OnlineConfig, OnlineLearner, RejectedTransition, Reset
+
+LOOP = LoopConfig(total_steps=600, eval_every=200, dense_eval_every=100, dense_eval_until=300, eval_episodes=4,
+                  eval_seed=1000, train_seed=7)
+
+
+def small_agent(seed: int = 0, schedule: str = "episode") -> DACAgent:
+    cfg = variant("dac", AgentConfig(start_steps=100, schedule=schedule,
+                                     td3=TD3Config(actor_hidden=(32, 32), critic_hidden=(32, 32))))
+    return DACAgent(PointReach.obs_dim, PointReach.act_dim, cfg, point_reach_demonstrations(5, seed=1), seed=seed)
+
+
+class FakeSims:
+    """Simulators as a ROS node would see them: resets answered, commands stepped, transitions returned."""
+
+    def __init__(self, names):
+        self.envs = {n: PointReach() for n in names}
+        self.episode_ids = {n: 0 for n in names}
+        self.obs = {}
+        self.steps = {n: 0 for n in names}
+        self.log: list[tuple] = []
+
+    def run(self, learner: OnlineLearner, max_updates_per_poll: int = 1000, order=None) -> None:
+        queue = list(learner.start())
+        guard = 0
+        while not learner.finished:
+            guard += 1
+            assert guard < 100_000, "the learner never finished"
+            if not queue:
+                learner.run_updates(max_updates_per_poll)
+                queue = learner.poll()
+                assert queue or learner.finished or learner.agent.pending_updates > 0, "stalled"
+                continue
+            out = queue.pop(0)
+            if isinstance(out, Reset):
+                env = self.envs[out.sim]
+                obs, _ = env.reset(seed=out.seed)
+                self.episode_ids[out.sim] += 1
+                self.steps[out.sim] = 0
+                self.obs[out.sim] = obs
+                self.log.append(("reset", out.sim, out.seed, out.evaluation))
+                queue += learner.on_reset(out.sim, True, self.episode_ids[out.sim], obs)
+            else:
+                assert isinstance(out, Command)
+                env = self.envs[out.sim]
+                nxt, reward, terminated, truncated, _ = env.step(out.action)
+                step = self.steps[out.sim]
+                self.steps[out.sim] += 1
+                prev, self.obs[out.sim] = self.obs[out.sim], nxt
+                queue += learner.on_transition(out.sim, self.episode_ids[out.sim], step, prev, out.action, nxt,
+                                               terminated, truncated, reward)
+
+
+@pytest.mark.parametrize("schedule", ["episode", "step"])
+def test_one_simulator_without_lag_learns_exactly_like_the_in_process_trainer(schedule):
+    reference_agent = small_agent(schedule=schedule)
+    reference = TrainingLoop(reference_agent, PointReach(), PointReach(), LOOP).run()
+    learner = OnlineLearner(small_agent(schedule=schedule), ["sim0"], PointReach.obs_dim, PointReach.act_dim,
+                            OnlineConfig(loop=LOOP, max_update_lag=0))
+    FakeSims(["sim0"]).run(learner)
+    # Same data in the same order, same updates: the very same networks.
+    assert learner.agent.td3_steps == reference_agent.td3_steps > 0
+    probes = np.random.default_rng(0).uniform(-1, 1, size=(20, PointReach.obs_dim)).astype(np.float32)
+    for probe in probes:
+        np.testing.assert_array_equal(learner.agent.act(probe, explore=False), reference_agent.act(probe, explore=False))
+    assert [r["env_steps"] for r in learner.evaluations] == [r["env_steps"] for r in reference]
+    for ours, theirs in zip(learner.evaluations, reference):
+        assert ours["success_rate"] == theirs["success_rate"]
+        assert ours["mean_return"] == pytest.approx(theirs["mean_return"])
+
+
+def test_several_simulators_share_one_buffer_and_respect_the_budget_and_seeds():
+    agent = small_agent()
+    learner = OnlineLearner(agent, ["a", "b", "c"], PointReach.obs_dim, PointReach.act_dim,
+                            OnlineConfig(loop=LOOP, max_update_lag=50))
+    sims = FakeSims(["a", "b", "c"])
+    sims.run(learner)
+    assert agent.env_steps == LOOP.total_steps
+    assert len(agent.replay) >= LOOP.total_steps
+    train_seeds = [seed for kind, _, seed, ev in sims.log if not ev]
+    assert train_seeds == list(range(LOOP.train_seed, LOOP.train_seed + len(train_seeds)))
+    used = {sim for _, sim, _, ev in sims.log if not ev}
+    assert used == {"a", "b", "c"}
+    evals = [r["env_steps"] for r in learner.evaluations]
+    assert evals[0] == 0 and evals[-1] == LOOP.total_steps and evals == sorted(evals)
+    for kind, _, seed, ev in sims.log:
+        if ev:
+            assert LOOP.eval_seed <= seed < LOOP.eval_seed + LOOP.eval_episodes
+
+
+def test_updates_wait_for_evaluation_and_simulators_wait_for_the_backlog():
+    agent = small_agent()
+    learner = OnlineLearner(agent, ["a"], PointReach.obs_dim, PointReach.act_dim, OnlineConfig(loop=LOOP))
+    outputs = learner.start()
+    assert outputs == [Reset("a", LOOP.eval_seed, True)]      # a fresh agent is evaluated first
+    env = PointReach()
+    obs, _ = env.reset(seed=LOOP.eval_seed)
+    [cmd] = learner.on_reset("a", True, 1, obs)
+    assert not learner.updates_allowed()
+    agent._owed = 5
+    assert learner.run_updates(10) == {} and agent.pending_updates == 5
+
+
+@pytest.mark.parametrize("case", ["length", "nan", "episode", "step", "sim", "action"])
+def test_bad_transitions_are_rejected_and_never_stored(case):
+    agent = small_agent()
+    loop = LoopConfig(total_steps=600, eval_episodes=1, eval_seed=0, train_seed=0, dense_eval_every=0,
+                      eval_every=10_000)
+    learner = OnlineLearner(agent, ["a"], PointReach.obs_dim, PointReach.act_dim, OnlineConfig(loop=loop))
+    learner.next_eval = 10_000  # skip the initial evaluation: train at once
+    [reset] = learner.start()
+    assert not reset.evaluation
+    env = PointReach()
+    obs, _ = env.reset(seed=reset.seed)
+    [cmd] = learner.on_reset("a", True, 3, obs)
+    nxt, r, term, trunc, _ = env.step(cmd.action)
+    args = dict(sim_name="a", episode_id=3, step=0, observation=obs, action=cmd.action, next_observation=nxt,
+                terminated=term, truncated=trunc, reward=r)
+    bad = {"length": dict(observation=np.zeros(3)), "nan": dict(next_observation=np.full(4, np.nan)),
+           "episode": dict(episode_id=99), "step": dict(step=5), "sim": dict(sim_name="z"),
+           "action": dict(action=np.array([3.0, 0.0]))}[case]
+    with pytest.raises(RejectedTransition):
+        learner.on_transition(**{**args, **bad})
+    assert len(agent.replay) == 0 and agent.env_steps == 0
+    learner.on_transition(**args)  # the good one is still accepted afterwards
+    assert agent.env_steps == 1
