@@ -29,8 +29,8 @@ def test_readme_table_is_the_layout(task):
     assert _readme_table(task) == observation_layout(task).markdown_table()
 
 
-@pytest.mark.parametrize("task,dim,encoding", [("KukaReach-v0", 39, ["target"]),
-                                               ("KukaPushNext-v0", 42, ["push", "next_to"])])
+@pytest.mark.parametrize("task,dim,encoding", [("KukaReach-v0", 42, ["target", "target_pos"]),
+                                               ("KukaPushNext-v0", 48, ["push", "next_to", "push_pos", "next_to_pos"])])
 def test_fields_are_contiguous_and_complete(task, dim, encoding):
     layout = observation_layout(task)
     assert layout.dim == dim

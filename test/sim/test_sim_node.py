@@ -180,7 +180,7 @@ def test_params_file_namespace_and_task_switch(node_process, ros_client, tmp_pat
     sim.wait_ready()
     assert ros_client.spin_until(lambda: sub.get_publisher_count() > 0), proc.log()
     response = sim.reset(target=2)
-    assert len(response.observation) == 42 and response.target == 2
+    assert len(response.observation) == 48 and response.target == 2
     messages = [sim.step(np.array([0.0, 0.0, -1.0])) for _ in range(3)]
     assert [m.truncated for m in messages] == [False, False, True] and messages[0].task == "KukaPushNext-v0"
     assert messages[-1].header.stamp.nanosec == 150_000_000          # 3 steps at 20 Hz of simulated time
@@ -191,7 +191,7 @@ def test_params_file_namespace_and_task_switch(node_process, ros_client, tmp_pat
     assert images[0].header.stamp.nanosec == 100_000_000
     assert (images[-1].width, images[-1].height, images[-1].encoding, len(images[-1].data)) == (32, 24, "rgb8", 2304)
     switched = sim.reset(task="KukaReach-v0", target=1)             # auto-reset episode had no step: same id
-    assert len(switched.observation) == 39 and switched.episode_id == messages[-1].episode_id + 1
+    assert len(switched.observation) == 42 and switched.episode_id == messages[-1].episode_id + 1
     assert sim.step(np.zeros(3)).task == "KukaReach-v0"
     bad = ros_client.call(sim.reset_client, sim._request(task="KukaStack-v0", target=-1, seed=-1))
     assert not bad.success and "unknown task" in bad.message

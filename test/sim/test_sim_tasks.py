@@ -113,7 +113,7 @@ def test_termination_truncation_and_reward(task):
 @pytest.mark.parametrize("task", TASKS)
 def test_demonstrations_have_the_contract_shape_and_replay_exactly(task):
     episodes = collect_demonstrations(task, 3, noise=0.2, seed=7)
-    dim = {"KukaReach-v0": 39, "KukaPushNext-v0": 42}[task]
+    dim = {"KukaReach-v0": 42, "KukaPushNext-v0": 48}[task]
     assert [e["seed"] for e in episodes] == episode_seeds(7, 3)
     for e in episodes:
         steps = len(e["actions"])
@@ -143,7 +143,7 @@ def test_demonstrations_have_the_contract_shape_and_replay_exactly(task):
 
 def test_expert_noise_is_seeded_and_bounded():
     a, b = make_expert("KukaReach-v0", noise=0.5, seed=3), make_expert("KukaReach-v0", noise=0.5, seed=3)
-    observation = np.zeros(39, np.float32)              # a hand-made Reach observation, target block 0
+    observation = np.zeros(42, np.float32)              # a hand-made Reach observation, target block 0
     observation[36] = 1.0
     observation[0:3] = [1.0, -2.0, -1.5]                      # the target 10 cm ahead, 20 cm right, 15 cm down
     actions = np.array([a.act(observation) for _ in range(50)])
@@ -153,4 +153,4 @@ def test_expert_noise_is_seeded_and_bounded():
     # straight at the point 3.5 cm above the block, 2 cm per step on the longest axis
     np.testing.assert_allclose(clean, np.array([0.1, -0.2, -0.115]) / 0.2 * (0.02 / 0.03), rtol=1e-5)
     with pytest.raises(ValueError):
-        make_expert("KukaReach-v0").act(np.zeros(42))
+        make_expert("KukaReach-v0").act(np.zeros(39))
