@@ -91,7 +91,11 @@ def step_venv() -> bool:
 
 def step_packages(force: bool) -> bool:
     """Install the pinned requirements. Returns True if work was done."""
-    requirement_files = sorted((ROOT / "requirements").glob("*.txt"))
+    # What `make setup` installs: base.txt, the files it includes, and the constraints.
+    # (requirements/bench.txt, for benchmarks only, is installed by hand.)
+    requirement_files = [REQUIREMENTS, CONSTRAINTS] + [REQUIREMENTS.parent / line.split(maxsplit=1)[1]
+                                                      for line in REQUIREMENTS.read_text().splitlines()
+                                                      if line.startswith("-r ")]
     want = digest(requirement_files)
     if not force and load_stamps().get("packages") == want:
         return False
