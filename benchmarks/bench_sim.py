@@ -14,6 +14,7 @@ import random
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from statistics import median
@@ -177,7 +178,9 @@ def bench_throughput(quick: bool) -> None:
             "*raw replay*: plain pybullet on the same scene setting the recorded joint targets and calling "
             "stepSimulation 24 times: the same motion and contacts, without IK, observation or Python "
             "wrapping. *raw idle*: 24 stepSimulation calls per step with nothing commanded (the arm holds "
-            "still). Goal: the environment adds at most 20% over pure physics.\n\n"
+            "still): cheaper physics, since a moving arm costs the solver more, so the overhead against it "
+            "mostly measures the motion, not the wrapper. Goal: the environment adds at most 20% over pure "
+            "physics (the replay is that baseline).\n\n"
             + markdown_table(["task", "env steps/s", "raw replay steps/s", "env overhead", "raw idle steps/s",
                               "overhead vs idle", "replay bit-identical"], rows)
             + f"\n\n{load_note()}.")
@@ -201,8 +204,8 @@ def bench_node(quick: bool) -> None:
     env_vars = dict(os.environ, ROS_DOMAIN_ID=str(random.SystemRandom().randint(101, 200)),
                     ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
     os.environ.update({k: env_vars[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
-    log = open(ROOT / "benchmarks" / "results" / "bench_sim_node.log", "w") \
-        if (ROOT / "benchmarks" / "results").is_dir() else subprocess.DEVNULL
+    log = tempfile.NamedTemporaryFile("w+", prefix="bench_sim_node.", suffix=".log", delete=False)
+    print(f"kuka_sim log: {log.name}")
     proc = subprocess.Popen([str(ROOT / "tools" / "bin" / "ros2run"), "dac_kuka_sim", "kuka_sim", "--ros-args",
                              "-p", "auto_reset:=false"], env=env_vars, stdout=log, stderr=subprocess.STDOUT)
     rclpy.init()
@@ -293,7 +296,8 @@ def bench_node(quick: bool) -> None:
             "published -> Transition received, over all steps. Goal: at least 50% of the in-process rate.\n\n"
             + markdown_table(["loop", "steps/s", "latency median (ms)", "latency p99 (ms)"], rows)
             + f"\n\nNode rate / in-process rate: **{100 * result['ratio']:.0f}%**. {load_note()}; the node "
-            "and the client each use one core.")
+            "and the client each need a core: with another busy process on this 2-core machine they share "
+            "one and the ratio drops.")
     if not quick:
         write_section("sim_node", "Simulator: the kuka_sim node in lockstep against in-process", body, result)
     print(body)

@@ -19,6 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 START_ARGS: dict[tuple[str, str], list[str]] = {
     ("dac_ros", "demo_recorder"): ["--ros-args", "-p", "output_dir:={tmp}"],
     ("dac_ros", "dac_train"): ["--run-dir", "{tmp}/run"],
+    ("dac_ros", "dac_learner"): ["--ros-args", "-p", "scripted_demos:=2", "-p", "run_dir:={tmp}/run"],
 }
 # Command-line tools that do one job and exit rather than run until stopped:
 # each must succeed with these arguments instead of waiting for SIGINT.

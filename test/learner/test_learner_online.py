@@ -135,3 +135,15 @@ def test_bad_transitions_are_rejected_and_never_stored(case):
     assert len(agent.replay) == 0 and agent.env_steps == 0
     learner.on_transition(**args)  # the good one is still accepted afterwards
     assert agent.env_steps == 1
+
+
+def test_live_demonstrations_grow_the_expert_buffer():
+    cfg = variant("dac", AgentConfig(subsampling=1, td3=TD3Config(actor_hidden=(8,), critic_hidden=(8,))))
+    agent = DACAgent(PointReach.obs_dim, PointReach.act_dim, cfg, point_reach_demonstrations(3, seed=1), seed=0)
+    before = len(agent.expert)
+    extra = point_reach_demonstrations(2, seed=9)
+    agent.add_expert_episodes(extra)
+    added = sum(len(e) + int(e.terminated) for e in extra)  # each termination adds its absorbing transition
+    assert len(agent.expert) == before + added
+    batch = agent.expert.sample(64)
+    assert batch.obs.shape == (64, PointReach.obs_dim + 1)

@@ -64,8 +64,12 @@ def test_observation_matches_simulator_state(task):
             np.testing.assert_allclose(parts["ee_rot"], [-1, 0, 0, 0, 1, 0], atol=1e-3)
             key = "target" if task == "KukaReach-v0" else "push"
             np.testing.assert_array_equal(parts[key], np.eye(3, dtype=np.float32)[2])
+            np.testing.assert_allclose(parts[f"{key}_pos"] * POSITION_SCALE, blocks[2] - tool, atol=1e-6)
             if task == "KukaPushNext-v0":
-                assert parts["next_to"].sum() == 1 and np.argmax(parts["next_to"]) == info["next_to"] != 2
+                partner = info["next_to"]
+                assert parts["next_to"].sum() == 1 and np.argmax(parts["next_to"]) == partner != 2
+                np.testing.assert_allclose(parts["next_to_pos"] * POSITION_SCALE, blocks[partner] - blocks[2],
+                                           atol=1e-6)
             obs, *_ = env.step(np.array([0.5, -1.0, -1.0]))
     finally:
         env.close()

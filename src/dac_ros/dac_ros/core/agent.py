@@ -127,6 +127,30 @@ class DACAgent:
         self.expert = TransitionBuffer(self.obs_dim + 1, self.act_dim, data.size, self.generator)
         self.expert.add(data)
 
+    def add_expert_episodes(self, episodes: Sequence[Episode]) -> None:
+        """Add demonstrations to the expert buffer (e.g. live ones arriving over ROS).
+
+        Observation statistics for normalisation stay those of the first demonstrations.
+        """
+        episodes = list(episodes)
+        if self.expert is None:
+            self._set_expert(episodes)
+            return
+        cfg = self.config
+        for ep in episodes:
+            if ep.obs_dim != self.obs_dim or ep.act_dim != self.act_dim:
+                raise ValueError(f"expert episode of dims ({ep.obs_dim}, {ep.act_dim}) for an agent of "
+                                 f"({self.obs_dim}, {self.act_dim})")
+        rng = np.random.default_rng([self.seed, 2, len(self.expert)])
+        data = expert_transitions(episodes, absorbing=cfg.absorbing, subsampling=cfg.subsampling, rng=rng)
+        if self.normalizer is not None:
+            data = self.normalizer.transitions(data)
+        old = self.expert.state_dict()["data"]
+        grown = TransitionBuffer(self.obs_dim + 1, self.act_dim, old.shape[0] + data.size, self.generator)
+        grown.load_state_dict({"data": old, "next": old.shape[0], "capacity": grown.capacity})
+        grown.add(data)
+        self.expert = grown
+
     def _preprocess(self, wrapped_obs: np.ndarray) -> np.ndarray:
         return wrapped_obs if self.normalizer is None else self.normalizer(wrapped_obs)
 

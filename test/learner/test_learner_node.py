@@ -1,0 +1,83 @@
+"""dac_learner in its own process against kuka_sim in lockstep: training, resume, deploy."""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+TRAIN = ["-p", "scripted_demos:=5", "-p", "start_steps:=100", "-p", "eval_episodes:=3", "-p", "eval_every:=1000",
+         "-p", "dense_eval_every:=150", "-p", "dense_eval_until:=1000", "-p", "checkpoint_every:=150",
+         "-p", "updates_per_tick:=8"]
+
+
+def wait_exit(proc, timeout: float) -> int:
+    deadline = time.monotonic() + timeout
+    while proc.alive() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not proc.alive(), f"{proc.name} still running after {timeout} s:\n{proc.log()[-4000:]}"
+    return proc.popen.returncode
+
+
+def test_train_then_resume_then_deploy(node_process, ros_client, tmp_path):
+    import torch
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.qos import QoSProfile, QoSReliabilityPolicy
+
+    from dac_msgs.msg import TrainingStatus, Transition
+
+    from dac_ros.core.agent import DACAgent
+
+    run_dir = tmp_path / "run"
+    sim = node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", "__ns:=/s0")
+    statuses = []
+    ros_client.node.create_subscription(TrainingStatus, "/training_status", statuses.append,
+                                        QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE))
+    learner = node_process("dac_ros", "dac_learner", "--ros-args", "-p", "sim_namespaces:=['/s0']",
+                           "-p", f"run_dir:={run_dir}", "-p", "total_steps:=300", *TRAIN)
+    deadline = time.monotonic() + 240
+    while learner.alive() and time.monotonic() < deadline:
+        ros_client.spin_for(0.2)
+    assert wait_exit(learner, 1) == 0, learner.log()[-4000:]
+    assert statuses and statuses[-1].env_steps > 0
+
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    evals = [r for r in rows if r["kind"] == "eval"]
+    assert [r["env_steps"] for r in evals][0] == 0 and evals[-1]["env_steps"] == 300
+    assert all(0.0 <= r["success_rate"] <= 1.0 for r in evals)
+    for name in ("config.json", "curve.png", "checkpoints/latest.pt"):
+        assert (run_dir / name).is_file(), name
+    state = torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=True)
+    agent = DACAgent.from_state_dict(state)
+    assert agent.env_steps == 300 and agent.td3_steps > 0
+
+    # A restart with the same run directory resumes from the checkpoint.
+    again = node_process("dac_ros", "dac_learner", "--ros-args", "-p", "sim_namespaces:=['/s0']",
+                         "-p", f"run_dir:={run_dir}", "-p", "total_steps:=400", *TRAIN)
+    assert wait_exit(again, 240) == 0, again.log()[-4000:]
+    assert "resuming" in again.log()
+    resumed = DACAgent.from_state_dict(torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=True))
+    assert resumed.env_steps == 400
+
+    # Deploy: the commands are the checkpoint's deterministic actions on the observations it sees.
+    commands, transitions = [], []
+    ros_client.node.create_subscription(TwistStamped, "/s0/delta_twist_cmds", commands.append,
+                                        QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE))
+    ros_client.node.create_subscription(Transition, "/s0/transition", transitions.append,
+                                        QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE))
+    deploy = node_process("dac_ros", "dac_learner", "--ros-args", "-p", "mode:=deploy",
+                          "-p", "sim_namespaces:=['/s0']", "-p", f"run_dir:={run_dir}")
+    assert ros_client.spin_until(lambda: len(transitions) >= 10, timeout=60), deploy.log()[-3000:]
+    ros_client.spin_for(0.3)
+    scale = 0.03 * 10.0
+    for t in transitions[:5]:
+        expected = resumed.act(np.asarray(t.observation, np.float32), explore=False)
+        np.testing.assert_allclose(np.asarray(t.action), expected, atol=1e-6)
+    # The deployed policy keeps driving (the simulator auto-resets): its commands reach us once discovered.
+    assert ros_client.spin_until(lambda: len(commands) >= 10, timeout=30), deploy.log()[-3000:]
+    sent = np.array([[c.twist.linear.x, c.twist.linear.y, c.twist.linear.z] for c in commands]) / scale
+    assert np.all(np.abs(sent) <= 1.0 + 1e-6)
+    assert deploy.stop() == 0, deploy.log()[-3000:]
