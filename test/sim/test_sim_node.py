@@ -186,13 +186,19 @@ def test_params_file_namespace_and_task_switch(node_process, ros_client, tmp_pat
     assert messages[-1].header.stamp.nanosec == 150_000_000          # 3 steps at 20 Hz of simulated time
     assert ros_client.spin_until(lambda: len(sim.summaries) == 1), proc.log()
     assert (sim.summaries[0].length, sim.summaries[0].success) == (3, False)
-    # 10 images per simulated second at 20 Hz control: one every other step of simulated time
-    assert ros_client.spin_until(lambda: len(images) >= 1), proc.log()
-    assert images[0].header.stamp.nanosec == 100_000_000
-    assert (images[-1].width, images[-1].height, images[-1].encoding, len(images[-1].data)) == (32, 24, "rgb8", 2304)
     switched = sim.reset(task="KukaReach-v0", target=1)             # auto-reset episode had no step: same id
     assert len(switched.observation) == 42 and switched.episode_id == messages[-1].episode_id + 1
     assert sim.step(np.zeros(3)).task == "KukaReach-v0"
+    # 10 images per simulated second at 20 Hz control: one every other step. The node publishes only
+    # once it has discovered this subscriber, which may take a few steps more than the other way round.
+    for _ in range(40):
+        if images:
+            break
+        sim.step(np.zeros(3))
+    assert ros_client.spin_until(lambda: len(images) >= 1), proc.log()
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in images]
+    assert all(t % 100_000_000 == 0 for t in stamps) and len(set(stamps)) == len(stamps)
+    assert (images[0].width, images[0].height, images[0].encoding, len(images[0].data)) == (32, 24, "rgb8", 2304)
     bad = ros_client.call(sim.reset_client, sim._request(task="KukaStack-v0", target=-1, seed=-1))
     assert not bad.success and "unknown task" in bad.message
     assert proc.stop() == 0, proc.log()

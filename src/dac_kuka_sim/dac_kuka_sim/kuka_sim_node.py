@@ -23,6 +23,8 @@ Published (reliable)
     (or remap ``/clock``).
     ``camera/image_raw`` (sensor_msgs/Image, rgb8): only with ``publish_images``,
     at ``image_rate`` Hz of simulated time.
+    The pose, joint, clock and image topics are only built and sent while they
+    have subscribers; transitions and summaries always are.
 Served
     ``reset_episode`` (dac_msgs/srv/ResetEpisode): end the episode, start a new
     one (optionally another task, target, seed); the response carries the
