@@ -33,12 +33,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 
 from dac_ros.learner import Command, OnlineConfig, OnlineLearner, RejectedTransition, Reset
+from dac_ros.node_runner import run_node
 from dac_ros.ros_params import Param, declare_all
 
 PARAMS = [
@@ -308,21 +307,8 @@ class DacLearner(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = DacLearner()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        if node is not None and node.learner is not None:
-            node.save()  # nothing learned is lost on Ctrl-C
-    except SystemExit:
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-
+    # Nothing learned is lost on Ctrl-C: the latest state goes into the run directory.
+    run_node(DacLearner, args, on_interrupt=lambda node: node.learner is not None and node.save())
 
 if __name__ == "__main__":
     main()

@@ -32,13 +32,12 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 
 from dac_ros.bags import EpisodeBagWriter, next_episode_index, safe_name
+from dac_ros.node_runner import run_node
 from dac_ros.ros_params import Param, declare_all
 from dac_ros.teleop import TeleopConfig, TeleopMapper, TickStatus
 
@@ -331,19 +330,7 @@ class DemoRecorder(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = DemoRecorder()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException, SystemExit):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-
+    run_node(DemoRecorder, args, on_exit=DemoRecorder.close)
 
 if __name__ == "__main__":
     main()

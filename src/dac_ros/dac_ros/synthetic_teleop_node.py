@@ -16,11 +16,10 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
 
+from dac_ros.node_runner import run_node
 from dac_ros.ros_params import Param, declare_all
 from dac_ros.synthetic_operator import OperatorConfig, SyntheticOperator
 
@@ -82,18 +81,7 @@ class SyntheticTeleop(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SyntheticTeleop()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-
+    run_node(SyntheticTeleop, args)
 
 if __name__ == "__main__":
     main()
