@@ -82,14 +82,25 @@ class RosClient:
             self.executor.spin_once(timeout_sec=0.02)
 
     def wait_for_service(self, client, timeout: float = 20.0) -> bool:
-        return self.spin_until(lambda: client.service_is_ready(), timeout)
+        ready = self.spin_until(lambda: client.service_is_ready(), timeout)
+        if ready:
+            # The server can see the request topic before it has matched our response reader;
+            # a moment of spinning lets discovery finish so the first response is not lost.
+            self.spin_for(0.3)
+        return ready
 
-    def call(self, client, request, timeout: float = 20.0):
-        """Call a service and spin until the response arrives; raises TimeoutError."""
-        future = client.call_async(request)
-        if not self.spin_until(future.done, timeout):
-            raise TimeoutError(f"no response from {client.srv_name} within {timeout} s")
-        return future.result()
+    def call(self, client, request, timeout: float = 20.0, attempts: int = 3):
+        """Call a service and spin until the response arrives; raises TimeoutError.
+
+        A response lost to a discovery race is re-requested: ``attempts`` tries share
+        ``timeout``. Only for services where a repeated request is harmless.
+        """
+        for _ in range(attempts):
+            future = client.call_async(request)
+            if self.spin_until(future.done, timeout / attempts):
+                return future.result()
+            client.remove_pending_request(future)
+        raise TimeoutError(f"no response from {client.srv_name} within {timeout} s ({attempts} attempts)")
 
     def close(self) -> None:
         self.executor.shutdown()

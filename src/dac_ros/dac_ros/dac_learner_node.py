@@ -65,6 +65,7 @@ PARAMS = [
 ]
 
 RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+RESET_TIMEOUT_S = 5.0
 TRANSITIONS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
 
 
@@ -99,6 +100,7 @@ class DacLearner(Node):
         self.last_stats: dict[str, float] = {}
         self.last_obs_time = {ns: time.monotonic() for ns in self.sims}
         self.started = False
+        self.pending_resets: dict[str, tuple] = {}   # sim -> (future, request, time sent)
         self.agent, self.run, self.learner = self._build()
         self.create_timer(0.001, self.on_tick)
         self.create_timer(0.5, self.publish_status)
@@ -164,10 +166,22 @@ class DacLearner(Node):
             if isinstance(out, Command):
                 self.send(out.sim, out.action)
             elif isinstance(out, Reset):
-                request = self._reset_type.Request(task=self.p["task"], target=-1, seed=out.seed,
-                                                   evaluation=out.evaluation)
-                self.reset_clients[out.sim].call_async(request).add_done_callback(
-                    lambda future, sim=out.sim: self.on_reset(sim, future))
+                self.request_reset(out.sim, self._reset_type.Request(task=self.p["task"], target=-1, seed=out.seed,
+                                                                     evaluation=out.evaluation))
+
+    def request_reset(self, sim: str, request) -> None:
+        future = self.reset_clients[sim].call_async(request)
+        self.pending_resets[sim] = (future, request, time.monotonic())
+        future.add_done_callback(lambda done, sim=sim: self.on_reset(sim, done))
+
+    def retry_lost_resets(self) -> None:
+        """A reset response lost (e.g. to a discovery race) must not stall a simulator: ask again."""
+        now = time.monotonic()
+        for sim, (future, request, sent_at) in list(self.pending_resets.items()):
+            if not future.done() and now - sent_at > RESET_TIMEOUT_S:
+                self.get_logger().warning(f"{sim or '/'}: no answer from reset_episode; retrying")
+                self.reset_clients[sim].remove_pending_request(future)
+                self.request_reset(sim, request)
 
     def send(self, sim: str, action: np.ndarray) -> None:
         msg = self._twist()
@@ -177,6 +191,7 @@ class DacLearner(Node):
         self.pubs[sim].publish(msg)
 
     def on_reset(self, sim: str, future) -> None:
+        self.pending_resets.pop(sim, None)
         response = future.result()
         if response is None or not response.success:
             self.get_logger().warning(f"{sim or '/'}: reset_episode failed: {getattr(response, 'message', '')}")
@@ -213,10 +228,9 @@ class DacLearner(Node):
                 else:
                     for sim in self.sims:  # a first observation for each simulator
                         self.last_obs_time[sim] = time.monotonic()
-                        self.reset_clients[sim].call_async(self._reset_type.Request(task=self.p["task"], target=-1,
-                                                                              seed=-1)).add_done_callback(
-                            lambda future, sim=sim: self.on_reset(sim, future))
+                        self.request_reset(sim, self._reset_type.Request(task=self.p["task"], target=-1, seed=-1))
             return
+        self.retry_lost_resets()
         if self.learner is None:
             now = time.monotonic()
             for sim in self.sims:

@@ -71,6 +71,7 @@ RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
 POSE_QOS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.BEST_EFFORT)
 TRANSITIONS_QOS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
 WATCHDOG_PERIOD_S = 0.01
+RESET_TIMEOUT_S = 5.0
 
 
 def stamp_seconds(stamp) -> float:
@@ -114,6 +115,8 @@ class DemoRecorder(Node):
         self.ending: dict | None = None      # set when the last transition arrived, waiting for the summary
         self.completed = 0
         self.reset_pending = False
+        self.reset_sent_at = 0.0
+        self.reset_future = None
         self.held_transitions: list[bytes] = []  # arrived while a reset was pending
         self.rejected_at_start = dict(self.mapper.rejected)
         self.last_command_nonzero = False
@@ -213,6 +216,11 @@ class DemoRecorder(Node):
             self.finish_episode()
 
     def on_housekeeping(self) -> None:
+        if self.reset_pending and time.monotonic() - self.reset_sent_at > RESET_TIMEOUT_S:
+            # A response lost (e.g. to a discovery race) must not stall recording: ask again.
+            self.get_logger().warning(f"no answer from reset_episode within {RESET_TIMEOUT_S:g} s; retrying")
+            self.reset_client.remove_pending_request(self.reset_future)
+            self.reset_pending, self.held_transitions = False, []
         if self.ending is not None and time.monotonic() > self.ending["deadline"]:
             self.get_logger().warning("no EpisodeSummary for the finished episode; closing it without one")
             self.finish_episode()
@@ -236,7 +244,9 @@ class DemoRecorder(Node):
         request = self._types["ResetEpisode"].Request(task=self.p["task"], target=-1, evaluation=False)
         request.seed = -1 if self.p["reset_seed"] < 0 else self.p["reset_seed"] + self.episode_index
         self.reset_pending = True
-        self.reset_client.call_async(request).add_done_callback(self.on_reset_done)
+        self.reset_sent_at = time.monotonic()
+        self.reset_future = self.reset_client.call_async(request)
+        self.reset_future.add_done_callback(self.on_reset_done)
         return True, "resetting the simulator"
 
     def on_reset_done(self, future) -> None:
