@@ -16,8 +16,6 @@ import argparse
 import json
 import os
 import random
-import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -26,21 +24,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from processes import ros2run, stop  # noqa: E402
 from report import markdown_table, write_section  # noqa: E402
-
-
-def ros2run(*args: str, log: Path) -> subprocess.Popen:
-    with open(log, "wb") as f:
-        return subprocess.Popen([str(ROOT / "tools" / "bin" / "ros2run"), *args], stdout=f, stderr=subprocess.STDOUT)
-
-
-def stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
 
 
 def run_config(n: int, steps: int, tmp: Path) -> dict:

@@ -16,9 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 import random
-import signal
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -30,6 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 sys.path.insert(0, str(ROOT / "test"))
 
+from processes import ros2run, stop  # noqa: E402
 from report import markdown_table, write_section  # noqa: E402
 
 
@@ -58,21 +57,6 @@ def bag_write_rate(storage: str, count: int = 20000, repeats: int = 3) -> dict:
             rates.append(count / (time.perf_counter() - t0))
     return {"storage": storage, "messages": count, "bytes_per_message": len(cdr),
             "rates": rates, "median_rate": statistics.median(rates)}
-
-
-def ros2run(package: str, executable: str, *args: str, log: Path) -> subprocess.Popen:
-    with open(log, "wb") as f:
-        return subprocess.Popen([str(ROOT / "tools" / "bin" / "ros2run"), package, executable, *args],
-                                stdout=f, stderr=subprocess.STDOUT)
-
-
-def stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
 
 
 def pose_ingest(tmp: Path, rates: list[int], seconds: float = 3.0) -> list[dict]:

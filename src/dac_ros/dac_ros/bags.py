@@ -276,8 +276,6 @@ def read_bag(path: Path | str) -> BagContents:
                     transitions.setdefault((connection.topic, int(msg.episode_id)), []).append(msg)
                 else:
                     summaries[(_namespace(connection.topic), int(msg.episode_id))] = msg
-    except BagError:
-        raise
     except Exception as error:  # noqa: BLE001 - rosbags raises many types; name the file
         raise BagError(f"{path}: cannot read the bag ({type(error).__name__}: {error})") from None
 

@@ -114,7 +114,7 @@ class DacLearner(Node):
         from dac_ros.core.config import AgentConfig, variant
         from dac_ros.core.episodes import Episode
         from dac_ros.core.training import LoopConfig
-        from dac_ros.train_cli import Run
+        from dac_ros.run_dir import Run
 
         p = self.p
         torch.set_num_threads(1)

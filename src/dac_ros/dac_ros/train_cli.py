@@ -21,6 +21,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from dac_ros.run_dir import Run
+
 KUKA_PREFIX = "Kuka"
 TOY_TASK = "point-reach"
 
@@ -165,43 +167,6 @@ def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------- the run
-class Run:
-    """A run directory: settings, metrics, checkpoints, the learning curve."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        self.checkpoints = path / "checkpoints"
-        self.checkpoints.mkdir(parents=True, exist_ok=True)
-        self.metrics = path / "metrics.jsonl"
-
-    def log(self, kind: str, row: dict[str, Any]) -> None:
-        with self.metrics.open("a") as f:
-            f.write(json.dumps({"kind": kind, "time": round(time.time(), 3), **row}) + "\n")
-
-    def evaluations(self) -> list[dict[str, Any]]:
-        if not self.metrics.exists():
-            return []
-        rows = [json.loads(line) for line in self.metrics.read_text().splitlines() if line.strip()]
-        return [r for r in rows if r["kind"] == "eval"]
-
-    def save(self, agent: Any, name: str = "latest.pt") -> Path:
-        import torch
-
-        target = self.checkpoints / name
-        tmp = target.with_suffix(".tmp")
-        torch.save(agent.state_dict(include_replay=True), tmp)
-        tmp.replace(target)
-        return target
-
-    def plot(self, title: str) -> None:
-        from dac_ros.plotting import plot_learning_curve
-
-        rows = self.evaluations()
-        if rows:
-            x_key = "bc_steps" if "bc_steps" in rows[0] else "env_steps"
-            plot_learning_curve(rows, self.path / "curve.png", title, x_key=x_key)
-
-
 def default_run_dir(settings: dict[str, Any]) -> Path:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     return Path("runs") / f"{stamp}-{settings['task']}-{settings['algo']}-s{settings['seed']}"

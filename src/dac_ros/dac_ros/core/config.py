@@ -17,7 +17,7 @@ DiscriminatorKind = Literal["gail", "airl", "fixed"]
 Schedule = Literal["episode", "step"]
 
 
-def _f(default: Any, help: str) -> Any:  # noqa: A002 - "help" mirrors argparse
+def documented(default: Any, help: str) -> Any:  # noqa: A002 - "help" mirrors argparse
     if isinstance(default, (list, dict, tuple)):
         return field(default_factory=lambda: type(default)(default), metadata={"help": help})
     return field(default=default, metadata={"help": help})
@@ -27,24 +27,24 @@ def _f(default: Any, help: str) -> Any:  # noqa: A002 - "help" mirrors argparse
 class TD3Config:
     """TD3 (Fujimoto et al. 2018) as DAC uses it."""
 
-    actor_hidden: tuple[int, ...] = _f((400, 300), "actor MLP hidden sizes, ReLU, tanh output (paper: 400-300)")
-    critic_hidden: tuple[int, ...] = _f((400, 300), "each twin critic's MLP hidden sizes, ReLU (paper: 400-300)")
-    actor_lr: float = _f(1e-3, "actor Adam learning rate (paper: 1e-3)")
-    critic_lr: float = _f(1e-3, "critic Adam learning rate (paper: 1e-3)")
-    actor_lr_decay: float = _f(0.5, "factor applied to the actor learning rate every actor_lr_decay_every steps "
+    actor_hidden: tuple[int, ...] = documented((400, 300), "actor MLP hidden sizes, ReLU, tanh output (paper: 400-300)")
+    critic_hidden: tuple[int, ...] = documented((400, 300), "each twin critic's MLP hidden sizes, ReLU (paper: 400-300)")
+    actor_lr: float = documented(1e-3, "actor Adam learning rate (paper: 1e-3)")
+    critic_lr: float = documented(1e-3, "critic Adam learning rate (paper: 1e-3)")
+    actor_lr_decay: float = documented(0.5, "factor applied to the actor learning rate every actor_lr_decay_every steps "
                                      "(paper: 0.5)")
-    actor_lr_decay_every: int = _f(100_000, "TD3 training steps between actor learning-rate decays (paper: 1e5)")
-    actor_grad_clip: float = _f(40.0, "global gradient-norm clip of the actor (paper: 40); <= 0 disables")
-    gamma: float = _f(0.99, "discount factor (paper: 0.99)")
-    tau: float = _f(0.005, "Polyak rate of the target networks (TD3: 0.005)")
-    policy_noise: float = _f(0.2, "std of the target-policy smoothing noise (TD3: 0.2)")
-    noise_clip: float = _f(0.5, "clip of the target-policy smoothing noise (TD3: 0.5)")
-    policy_delay: int = _f(2, "critic updates per actor and target update (TD3: 2)")
-    exploration_noise: float = _f(0.1, "std of the Gaussian exploration noise, in [-1, 1] action units (TD3: 0.1)")
-    batch_size: int = _f(100, "TD3 minibatch size (paper: 100)")
-    actor_warmup_updates: int = _f(0, "critic updates before the first actor update (paper: 0; the authors' "
+    actor_lr_decay_every: int = documented(100_000, "TD3 training steps between actor learning-rate decays (paper: 1e5)")
+    actor_grad_clip: float = documented(40.0, "global gradient-norm clip of the actor (paper: 40); <= 0 disables")
+    gamma: float = documented(0.99, "discount factor (paper: 0.99)")
+    tau: float = documented(0.005, "Polyak rate of the target networks (TD3: 0.005)")
+    policy_noise: float = documented(0.2, "std of the target-policy smoothing noise (TD3: 0.2)")
+    noise_clip: float = documented(0.5, "clip of the target-policy smoothing noise (TD3: 0.5)")
+    policy_delay: int = documented(2, "critic updates per actor and target update (TD3: 2)")
+    exploration_noise: float = documented(0.1, "std of the Gaussian exploration noise, in [-1, 1] action units (TD3: 0.1)")
+    batch_size: int = documented(100, "TD3 minibatch size (paper: 100)")
+    actor_warmup_updates: int = documented(0, "critic updates before the first actor update (paper: 0; the authors' "
                                       "code used 1000)")
-    orthogonal_init: bool = _f(True, "orthogonal weights, zero biases, actor output gain 0.01 (the authors' code; "
+    orthogonal_init: bool = documented(True, "orthogonal weights, zero biases, actor output gain 0.01 (the authors' code; "
                                      "the paper does not say); off: torch.nn.Linear's default")
 
 
@@ -52,31 +52,31 @@ class TD3Config:
 class DiscriminatorConfig:
     """The off-policy GAIL discriminator (section 4.3) trained with a gradient penalty."""
 
-    kind: DiscriminatorKind = _f("gail", "gail: D(s, a) MLP; airl: g(s) + gamma h(s') - h(s) (Fu et al.); "
+    kind: DiscriminatorKind = documented("gail", "gail: D(s, a) MLP; airl: g(s) + gamma h(s') - h(s) (Fu et al.); "
                                          "fixed: untrained, outputs 0.5 everywhere (ablation)")
-    hidden: tuple[int, ...] = _f((100, 100), "discriminator MLP hidden sizes, tanh (paper: 2x100 as in GAIL; the "
+    hidden: tuple[int, ...] = documented((100, 100), "discriminator MLP hidden sizes, tanh (paper: 2x100 as in GAIL; the "
                                              "authors' code used 256-256)")
-    lr: float = _f(1e-3, "discriminator Adam learning rate (paper: 1e-3)")
-    gradient_penalty: float = _f(10.0, "weight lambda of the gradient penalty (paper: 10); 0 disables")
-    batch_size: int = _f(100, "policy and expert minibatch size of each discriminator step (paper: 100)")
+    lr: float = documented(1e-3, "discriminator Adam learning rate (paper: 1e-3)")
+    gradient_penalty: float = documented(10.0, "weight lambda of the gradient penalty (paper: 10); 0 disables")
+    batch_size: int = documented(100, "policy and expert minibatch size of each discriminator step (paper: 100)")
 
 
 @dataclass
 class AgentConfig:
     """Everything a DAC agent needs besides the dimensions and the expert data."""
 
-    reward: RewardKind = _f("dac", "reward from the discriminator logit: dac = log D - log(1 - D), "
+    reward: RewardKind = documented("dac", "reward from the discriminator logit: dac = log D - log(1 - D), "
                                    "gail = -log(1 - D), logd = log D; env = the environment's reward (plain TD3)")
-    absorbing: bool = _f(True, "learn absorbing-state rewards (DAC); off = the classic done mask")
-    subsampling: int = _f(20, "keep every N-th expert transition, random offset per trajectory, absorbing "
+    absorbing: bool = documented(True, "learn absorbing-state rewards (DAC); off = the classic done mask")
+    subsampling: int = documented(20, "keep every N-th expert transition, random offset per trajectory, absorbing "
                               "ones always (paper MuJoCo: 20; Kuka tasks: 1)")
-    normalize_observations: bool = _f(False, "standardise observations with the expert's mean and std (Orsini "
+    normalize_observations: bool = documented(False, "standardise observations with the expert's mean and std (Orsini "
                                              "et al. 2021); off in the paper")
-    start_steps: int = _f(1000, "uniformly random exploration steps before training starts (paper: 1000)")
-    schedule: Schedule = _f("episode", "episode: after each episode, as many discriminator then TD3 steps as "
+    start_steps: int = documented(1000, "uniformly random exploration steps before training starts (paper: 1000)")
+    schedule: Schedule = documented("episode", "episode: after each episode, as many discriminator then TD3 steps as "
                                        "it had steps (paper); step: updates_per_step of each per env step")
-    updates_per_step: float = _f(1.0, "with schedule=step: discriminator and TD3 steps per environment step")
-    replay_capacity: int = _f(1_000_000, "policy replay buffer size in transitions")
+    updates_per_step: float = documented(1.0, "with schedule=step: discriminator and TD3 steps per environment step")
+    replay_capacity: int = documented(1_000_000, "policy replay buffer size in transitions")
     td3: TD3Config = field(default_factory=TD3Config, metadata={"help": "TD3 settings"})
     discriminator: DiscriminatorConfig = field(default_factory=DiscriminatorConfig,
                                                metadata={"help": "discriminator settings"})
@@ -105,10 +105,10 @@ def _tuples(d: dict[str, Any]) -> dict[str, Any]:
 class BCConfig:
     """Behavioural cloning baseline: the TD3 actor regressed onto expert actions."""
 
-    hidden: tuple[int, ...] = _f((400, 300), "actor MLP hidden sizes (same as the TD3 actor)")
-    lr: float = _f(1e-3, "Adam learning rate")
-    batch_size: int = _f(100, "minibatch size")
-    normalize_observations: bool = _f(False, "standardise observations with the expert statistics")
+    hidden: tuple[int, ...] = documented((400, 300), "actor MLP hidden sizes (same as the TD3 actor)")
+    lr: float = documented(1e-3, "Adam learning rate")
+    batch_size: int = documented(100, "minibatch size")
+    normalize_observations: bool = documented(False, "standardise observations with the expert statistics")
 
 
 # The paper's comparisons, by name: reward form, absorbing states, discriminator kind.

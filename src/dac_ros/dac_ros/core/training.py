@@ -6,31 +6,28 @@ are in ``[-1, 1]`` (wrap others with ``gymnasium.wrappers.RescaleAction``).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable
 
 from dac_ros.core.agent import DACAgent
 from dac_ros.core.bc import BCAgent
+from dac_ros.core.config import documented
 from dac_ros.core.evaluation import evaluate
 
 Callback = Callable[[dict[str, Any]], None]
-
-
-def _help(default: Any, text: str) -> Any:
-    return field(default=default, metadata={"help": text})
 
 
 @dataclass
 class LoopConfig:
     """How long to train and how to evaluate."""
 
-    total_steps: int = _help(20_000, "environment steps to train for (BC: gradient steps)")
-    eval_every: int = _help(1_000, "environment steps between evaluations")
-    dense_eval_every: int = _help(250, "environment steps between evaluations before dense_eval_until")
-    dense_eval_until: int = _help(5_000, "evaluate every dense_eval_every steps until this step")
-    eval_episodes: int = _help(50, "evaluation episodes, no exploration noise (paper: 10)")
-    eval_seed: int = _help(1_000_000, "evaluation episode i resets with seed eval_seed + i (same starts each time)")
-    train_seed: int = _help(0, "training episode k resets with seed train_seed + k")
+    total_steps: int = documented(20_000, "environment steps to train for (BC: gradient steps)")
+    eval_every: int = documented(1_000, "environment steps between evaluations")
+    dense_eval_every: int = documented(250, "environment steps between evaluations before dense_eval_until")
+    dense_eval_until: int = documented(5_000, "evaluate every dense_eval_every steps until this step")
+    eval_episodes: int = documented(50, "evaluation episodes, no exploration noise (paper: 10)")
+    eval_seed: int = documented(1_000_000, "evaluation episode i resets with seed eval_seed + i (same starts each time)")
+    train_seed: int = documented(0, "training episode k resets with seed train_seed + k")
 
 
 def next_eval_step(steps: int, cfg: LoopConfig) -> int:

@@ -1,0 +1,51 @@
+"""The run directory shared by the in-process trainer (``dac_train``) and the ROS learner (``dac_learner``).
+
+    <run_dir>/config.json            the resolved settings
+    <run_dir>/metrics.jsonl          one JSON object a line: evaluations, episodes, checkpoints
+    <run_dir>/checkpoints/latest.pt  the agent, replay buffer included (written atomically;
+                                     loads with torch.load(weights_only=True))
+    <run_dir>/curve.png              the learning curve
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+
+class Run:
+    """A run directory: settings, metrics, checkpoints, the learning curve."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.checkpoints = path / "checkpoints"
+        self.checkpoints.mkdir(parents=True, exist_ok=True)
+        self.metrics = path / "metrics.jsonl"
+
+    def log(self, kind: str, row: dict[str, Any]) -> None:
+        with self.metrics.open("a") as f:
+            f.write(json.dumps({"kind": kind, "time": round(time.time(), 3), **row}) + "\n")
+
+    def evaluations(self) -> list[dict[str, Any]]:
+        if not self.metrics.exists():
+            return []
+        rows = [json.loads(line) for line in self.metrics.read_text().splitlines() if line.strip()]
+        return [r for r in rows if r["kind"] == "eval"]
+
+    def save(self, agent: Any, name: str = "latest.pt") -> Path:
+        import torch
+
+        target = self.checkpoints / name
+        tmp = target.with_suffix(".tmp")
+        torch.save(agent.state_dict(include_replay=True), tmp)
+        tmp.replace(target)
+        return target
+
+    def plot(self, title: str) -> None:
+        from dac_ros.plotting import plot_learning_curve
+
+        rows = self.evaluations()
+        if rows:
+            x_key = "bc_steps" if "bc_steps" in rows[0] else "env_steps"
+            plot_learning_curve(rows, self.path / "curve.png", title, x_key=x_key)
