@@ -14,8 +14,9 @@ from dac_ros.train_cli import main
 
 def test_short_dac_training_improves_over_the_start():
     demos = point_reach_demonstrations(10, seed=0)
+    # A 1.5k-step budget leaves no room for the default 1000-update actor warm-up.
     cfg = variant("dac", AgentConfig(subsampling=1, start_steps=300,
-                                     td3=TD3Config(actor_hidden=(64, 64), critic_hidden=(64, 64)),
+                                     td3=TD3Config(actor_hidden=(64, 64), critic_hidden=(64, 64), actor_warmup_updates=0),
                                      discriminator=DiscriminatorConfig(hidden=(32, 32))))
     agent = DACAgent(PointReach.obs_dim, PointReach.act_dim, cfg, demos, seed=0)
 

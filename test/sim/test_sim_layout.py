@@ -11,7 +11,7 @@ import yaml
 
 from dac_kuka_sim.config import SimConfig
 from dac_kuka_sim.env import KukaBlockEnv
-from dac_kuka_sim.layout import NUM_BLOCKS, POSITION_SCALE, observation_layout
+from dac_kuka_sim.layout import GOAL_POSITION_SCALE, NUM_BLOCKS, STATE_POSITION_SCALE, observation_layout
 
 PACKAGE = Path(__file__).resolve().parents[2] / "src" / "dac_kuka_sim"
 README = (PACKAGE / "README.md").read_text()
@@ -55,20 +55,20 @@ def test_observation_matches_simulator_state(task):
             tool, blocks = env.tool_position, env.block_positions
             parts = layout.split(obs)
             for i in range(NUM_BLOCKS):
-                np.testing.assert_allclose(parts[f"block_{i}_pos"] * POSITION_SCALE, blocks[i] - tool, atol=1e-6)
+                np.testing.assert_allclose(parts[f"block_{i}_pos"] * STATE_POSITION_SCALE, blocks[i] - tool, atol=1e-6)
                 rot = parts[f"block_{i}_rot"].reshape(2, 3)
                 np.testing.assert_allclose(rot @ rot.T, np.eye(2), atol=1e-5)  # two orthonormal axes
             centre = (np.array(env.config.workspace_low) + np.array(env.config.workspace_high)) / 2
-            np.testing.assert_allclose(parts["ee_pos"] * POSITION_SCALE, tool - centre, atol=1e-6)
+            np.testing.assert_allclose(parts["ee_pos"] * STATE_POSITION_SCALE, tool - centre, atol=1e-6)
             # pointing down: the tool's x axis is world -x, its y axis world +y
             np.testing.assert_allclose(parts["ee_rot"], [-1, 0, 0, 0, 1, 0], atol=1e-3)
             key = "target" if task == "KukaReach-v0" else "push"
             np.testing.assert_array_equal(parts[key], np.eye(3, dtype=np.float32)[2])
-            np.testing.assert_allclose(parts[f"{key}_pos"] * POSITION_SCALE, blocks[2] - tool, atol=1e-6)
+            np.testing.assert_allclose(parts[f"{key}_pos"] * GOAL_POSITION_SCALE, blocks[2] - tool, atol=1e-6)
             if task == "KukaPushNext-v0":
                 partner = info["next_to"]
                 assert parts["next_to"].sum() == 1 and np.argmax(parts["next_to"]) == partner != 2
-                np.testing.assert_allclose(parts["next_to_pos"] * POSITION_SCALE, blocks[partner] - blocks[2],
+                np.testing.assert_allclose(parts["next_to_pos"] * GOAL_POSITION_SCALE, blocks[partner] - blocks[2],
                                            atol=1e-6)
             obs, *_ = env.step(np.array([0.5, -1.0, -1.0]))
     finally:

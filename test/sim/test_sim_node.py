@@ -9,6 +9,7 @@ import pytest
 from ament_index_python.packages import get_package_share_directory
 
 from dac_kuka_sim import conversions
+from dac_kuka_sim.layout import observation_layout
 from dac_kuka_sim.env import KukaBlockEnv
 from dac_kuka_sim.experts import make_expert
 
@@ -154,8 +155,9 @@ def test_realtime_stale_command_means_zero_motion(node_process, ros_client):
     moved = [i for i, a in enumerate(actions) if a[1] == 1.0]
     assert moved == list(range(len(moved))) and 1 <= len(moved) <= 7    # ~0.5 s at 10 Hz, then stale
     assert not np.any(actions[len(moved):])
-    ee = np.array([conversions.transition_arrays(m)[2][27:30] for m in after]) * 0.1   # next ee_pos, metres
-    start = conversions.transition_arrays(after[0])[0][27:30] * 0.1
+    layout = observation_layout("KukaReach-v0")
+    ee = np.array([layout.metres(conversions.transition_arrays(m)[2], "ee_pos") for m in after])   # next ee_pos
+    start = layout.metres(conversions.transition_arrays(after[0])[0], "ee_pos")
     np.testing.assert_allclose(ee[len(moved) - 1] - start, [0.0, 0.03 * len(moved), 0.0], atol=2e-3)
     stale = ee[len(moved):]
     assert np.abs(stale - stale[0]).max() < 5e-4, "the arm kept moving on a stale command"

@@ -145,7 +145,7 @@ def test_expert_noise_is_seeded_and_bounded():
     a, b = make_expert("KukaReach-v0", noise=0.5, seed=3), make_expert("KukaReach-v0", noise=0.5, seed=3)
     observation = np.zeros(42, np.float32)              # a hand-made Reach observation, target block 0
     observation[36] = 1.0
-    observation[0:3] = [1.0, -2.0, -1.5]                      # the target 10 cm ahead, 20 cm right, 15 cm down
+    observation[0:3] = [0.1, -0.2, -0.15]                     # the target 10 cm ahead, 20 cm right, 15 cm down (m)
     actions = np.array([a.act(observation) for _ in range(50)])
     np.testing.assert_array_equal(actions, [b.act(observation) for _ in range(50)])
     assert np.all(np.abs(actions) <= 1) and actions.std(axis=0).min() > 0.1

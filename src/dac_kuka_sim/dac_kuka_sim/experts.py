@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .layout import POSITION_SCALE, PUSH_NEXT, REACH, observation_layout
+from .layout import PUSH_NEXT, REACH, observation_layout
 from .tasks import PUSH_APPROACH_DISTANCE
 
 #: Reach: the expert aims this far above the target block's centre (inside the 5 cm success distance).
@@ -71,7 +71,7 @@ class ScriptedExpert:
 
     def _block(self, obs: np.ndarray, index: int) -> np.ndarray:
         """Block ``index``'s centre relative to the tool point, metres."""
-        return self.layout.get(obs, f"block_{index}_pos") * POSITION_SCALE
+        return self.layout.metres(obs, f"block_{index}_pos")
 
     def _move(self, displacement: np.ndarray, limit: float = 1.0) -> np.ndarray:
         """The action that moves the tool by ``displacement`` metres, scaled down (keeping its

@@ -5,36 +5,42 @@ An observation is a flat ``float32`` vector made of named fields, in this order:
 =================  ====  ==============================================================
 field              size  content
 =================  ====  ==============================================================
-``block_i_pos``    3     block ``i``'s centre minus the tool point, world axes,
-                         divided by :data:`POSITION_SCALE` (0.1 m): unit = 10 cm
+``block_i_pos``    3     block ``i``'s centre minus the tool point, world axes, metres
+                         (:data:`STATE_POSITION_SCALE`)
 ``block_i_rot``    6     block ``i``'s orientation: the first two columns of its
                          rotation matrix (its x and y axes in world coordinates)
-``ee_pos``         3     the tool point minus the workspace box centre, world axes,
-                         divided by :data:`POSITION_SCALE`
+``ee_pos``         3     the tool point minus the workspace box centre, world axes, metres
 ``ee_rot``         6     the tool's orientation, as for the blocks (held pointing down)
 task encoding      3/6   Reach: ``target`` one-hot; PushNext: ``push`` one-hot then
                          ``next_to`` one-hot
 goal offsets       3/6   Reach: ``target_pos``, the target block's centre minus the
                          tool point; PushNext: ``push_pos``, the block to push minus
                          the tool point, then ``next_to_pos``, its partner minus the
-                         block to push; all divided by :data:`POSITION_SCALE`
+                         block to push; all divided by :data:`GOAL_POSITION_SCALE`
+                         (0.1 m): unit = 10 cm
 =================  ====  ==============================================================
 
 for blocks ``i = 0, 1, 2`` (red, green, blue). Why this form:
 
-* Positions are given relative to the tool point and at about unit scale. With
-  absolute positions in metres plus a one-hot target a learner must pick a block
-  by the one-hot *and* subtract the end effector from signals that vary by a few
-  centimetres; relative offsets in units of 10 cm make the quantity that matters
-  (where is the block from the gripper) directly readable, while the one-hot
-  target still decides which block counts.
+* Positions are given relative to the tool point, so where a block is from the
+  gripper is directly readable instead of the difference of two absolute
+  positions.
 * The goal offsets repeat the chosen block's offset (and, for PushNext, where
-  it must go) after the one-hots. Without them a policy must learn to route one
-  of three offsets by the one-hot before it can learn to move; measured here,
-  TD3 on a dense reward got 7-10% success at 4-5k steps without that field and
-  80% with it, and DAC did not learn Kuka-Reach without it. The per-block
-  fields and the one-hot stay, so the state is still the paper's compact state
-  (every block's pose, the tool's pose, the task) plus a readout of it.
+  it must go) after the one-hots, at about unit scale (10 cm units). Without
+  them a policy must learn to route one of three offsets by the one-hot before
+  it can learn to move; measured here, TD3 on a dense reward got 7-10% success
+  at 4-5k steps without that field and 80% with it. The per-block fields and
+  the one-hot stay, so the state is still the paper's compact state (every
+  block's pose, the tool's pose, the task) plus a readout of it.
+* The state fields (every block's offset, the tool's position) are in metres,
+  the goal offsets in 10 cm units: the quantity that decides the task is the
+  large, well-conditioned signal and the context is small. With every position
+  in 10 cm units (15 entries of magnitude 1-5 that all move with the tool) the
+  networks' first layers saw inputs of norm about 10: the actor's tanh output
+  saturated within its first few dozen Adam steps, TD3 on a dense reward
+  peaked at 83% success in 4k steps (100% by 3k with metres) and DAC did not
+  learn Kuka-Reach at all (90% within 3-4k steps with metres); see the
+  benchmark report.
 * Orientations use the continuous 6-number form (two rotation-matrix columns):
   no quaternion sign flip, no angle wrap-around, entries in [-1, 1].
 * The tool's own position (relative to the workspace box centre) tells the
@@ -53,19 +59,22 @@ checks that they agree).
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
 
-#: Metres per observation unit for every position entry.
-POSITION_SCALE = 0.1
+#: Metres per observation unit of the state's position entries (``block_i_pos``, ``ee_pos``).
+STATE_POSITION_SCALE = 1.0
+#: Metres per observation unit of the goal offsets (``target_pos``, ``push_pos``, ``next_to_pos``).
+GOAL_POSITION_SCALE = 0.1
 #: Number of blocks in the scene.
 NUM_BLOCKS = 3
 #: Block colours, in block index order (the one-hot index of a block).
 BLOCK_COLOURS = ("red", "green", "blue")
-#: Bound on every position entry (units of POSITION_SCALE, i.e. 2 m); observations are clipped to it.
-POSITION_BOUND = 20.0
+#: Bound on every position entry, metres (2 m); observations are clipped to it.
+POSITION_BOUND_M = 2.0
 
 REACH = "KukaReach-v0"
 PUSH_NEXT = "KukaPushNext-v0"
@@ -84,6 +93,8 @@ class Field:
     low: float
     high: float
     start: int = 0
+    #: metres per unit for a position field, ``None`` for the others
+    scale: float | None = None
 
     @property
     def slice(self) -> slice:
@@ -125,6 +136,13 @@ class ObservationLayout:
         """Field ``name`` of ``obs`` (shape ``(..., dim)``) -> ``(..., size)``."""
         return np.asarray(obs)[..., self[name]]
 
+    def metres(self, obs: np.ndarray, name: str) -> np.ndarray:
+        """Position field ``name`` of ``obs`` (shape ``(..., dim)``) in metres -> ``(..., 3)``."""
+        f = self._index[name]
+        if f.scale is None:
+            raise ValueError(f"{name!r} is not a position field")
+        return np.asarray(obs, np.float64)[..., f.slice] * f.scale
+
     def split(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         """Every field of ``obs`` by name."""
         return {f.name: np.asarray(obs)[..., f.slice] for f in self.fields}
@@ -148,14 +166,16 @@ class ObservationLayout:
             ``(dim,)`` float32, clipped to :meth:`bounds`.
         """
         block_pos = np.asarray(block_pos, np.float64)
-        rel = (block_pos - tool_pos) / POSITION_SCALE
-        ee = (np.asarray(tool_pos, np.float64) - workspace_centre) / POSITION_SCALE
+        rel_m = block_pos - np.asarray(tool_pos, np.float64)
+        rel = rel_m / STATE_POSITION_SCALE
+        ee = (np.asarray(tool_pos, np.float64) - workspace_centre) / STATE_POSITION_SCALE
         task_vector = np.asarray(task_vector, np.float64)
         chosen = [int(np.argmax(task_vector[i:i + NUM_BLOCKS])) for i in range(0, len(task_vector), NUM_BLOCKS)]
         if self.task == REACH:
-            goal = [rel[chosen[0]]]
+            goal = [rel_m[chosen[0]] / GOAL_POSITION_SCALE]
         else:
-            goal = [rel[chosen[0]], (block_pos[chosen[1]] - block_pos[chosen[0]]) / POSITION_SCALE]
+            goal = [rel_m[chosen[0]] / GOAL_POSITION_SCALE,
+                    (block_pos[chosen[1]] - block_pos[chosen[0]]) / GOAL_POSITION_SCALE]
         obs = np.concatenate([np.concatenate([rel, block_rot6], axis=1).ravel(), ee, tool_rot6, task_vector, *goal])
         return np.clip(obs.astype(np.float32), *self._bounds)
 
@@ -179,21 +199,23 @@ GOAL_FIELDS = {
 
 def _build(task: str, task_fields: list[tuple[str, str]]) -> ObservationLayout:
     raw: list[Field] = []
+    state_bounds = (-POSITION_BOUND_M / STATE_POSITION_SCALE, POSITION_BOUND_M / STATE_POSITION_SCALE)
+    goal_bounds = (-POSITION_BOUND_M / GOAL_POSITION_SCALE, POSITION_BOUND_M / GOAL_POSITION_SCALE)
     for i, colour in enumerate(BLOCK_COLOURS):
-        raw.append(Field(f"block_{i}_pos", 3, "0.1 m", "world axes, from the tool point",
-                         f"{colour} block centre minus tool point", -POSITION_BOUND, POSITION_BOUND))
+        raw.append(Field(f"block_{i}_pos", 3, "m", "world axes, from the tool point",
+                         f"{colour} block centre minus tool point", *state_bounds, scale=STATE_POSITION_SCALE))
         raw.append(Field(f"block_{i}_rot", 6, "1", "world",
                          f"{colour} block x axis then y axis (rotation-matrix columns 0, 1)", -1.0, 1.0))
-    raw.append(Field("ee_pos", 3, "0.1 m", "world axes, from the workspace box centre",
-                     "tool point minus workspace centre", -POSITION_BOUND, POSITION_BOUND))
+    raw.append(Field("ee_pos", 3, "m", "world axes, from the workspace box centre",
+                     "tool point minus workspace centre", *state_bounds, scale=STATE_POSITION_SCALE))
     raw.append(Field("ee_rot", 6, "1", "world", "tool x axis then y axis (held pointing down)", -1.0, 1.0))
     for name, description in task_fields:
         raw.append(Field(name, NUM_BLOCKS, "1", "-", description, 0.0, 1.0))
     for name, frame, description in GOAL_FIELDS[task]:
-        raw.append(Field(name, 3, "0.1 m", frame, description, -POSITION_BOUND, POSITION_BOUND))
+        raw.append(Field(name, 3, "0.1 m", frame, description, *goal_bounds, scale=GOAL_POSITION_SCALE))
     fields, start = [], 0
     for f in raw:
-        fields.append(Field(f.name, f.size, f.unit, f.frame, f.description, f.low, f.high, start))
+        fields.append(dataclasses.replace(f, start=start))
         start += f.size
     return ObservationLayout(task, tuple(fields))
 

@@ -95,10 +95,9 @@ class SyntheticOperator:
     config: OperatorConfig = field(default_factory=OperatorConfig)
 
     def __post_init__(self) -> None:
-        from dac_kuka_sim.layout import POSITION_SCALE, observation_layout
+        from dac_kuka_sim.layout import observation_layout
 
         self.layout = observation_layout(self.task)
-        self.position_scale = POSITION_SCALE
         self.rng = np.random.default_rng(self.seed)
         self.rotation = rotation_from_rpy(*self.config.device_to_robot_rpy)
         self.home = np.array([0.0, 0.3, 1.1])   # comfortable hand spot in the tracking frame (m)
@@ -143,7 +142,7 @@ class SyntheticOperator:
     def _block_offset(self, index: int) -> np.ndarray:
         """Block ``index``'s centre minus the tool point (m, robot frame), from the observation."""
         assert self.obs is not None
-        return self.layout.get(self.obs, f"block_{index}_pos") * self.position_scale
+        return self.layout.metres(self.obs, f"block_{index}_pos")
 
     def _one_hot(self, name: str) -> int:
         assert self.obs is not None

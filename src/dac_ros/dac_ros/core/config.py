@@ -42,8 +42,10 @@ class TD3Config:
     policy_delay: int = documented(2, "critic updates per actor and target update (TD3: 2)")
     exploration_noise: float = documented(0.1, "std of the Gaussian exploration noise, in [-1, 1] action units (TD3: 0.1)")
     batch_size: int = documented(100, "TD3 minibatch size (paper: 100)")
-    actor_warmup_updates: int = documented(0, "critic updates before the first actor update (paper: 0; the authors' "
-                                      "code used 1000)")
+    actor_warmup_updates: int = documented(1000, "critic updates before the first actor update; actions stay uniformly "
+                                         "random until then (the authors' code: 1000; the paper does not say). "
+                                         "Without it the first actor steps, taken on a barely trained critic, "
+                                         "can saturate the tanh output for good")
     orthogonal_init: bool = documented(True, "orthogonal weights, zero biases, actor output gain 0.01 (the authors' code; "
                                      "the paper does not say); off: torch.nn.Linear's default")
 
