@@ -116,7 +116,7 @@ def main() -> None:
             f"--seeds {args.seeds} --variants {' '.join(args.variants)}"
             + (" --normalize-obs" if args.normalize_obs else "") + (f" --disc-lr {args.disc_lr}" if args.disc_lr != 1e-3 else "")
             + f"`. {args.demos} scripted demonstrations per seed (noise {args.demo_noise}, not subsampled), paper "
-            f"settings otherwise; evaluation: {args.eval_episodes} noise-free episodes on fixed varied seeds, every "
+            f"settings otherwise (with the authors' 1000-update actor warm-up); evaluation: {args.eval_episodes} noise-free episodes on fixed varied seeds, every "
             f"{args.dense_eval_every} steps until {args.dense_eval_until}, then every {args.eval_every}.\n\n"
             + markdown_table(["variant", "env steps to 90 % (per seed)", "final success", "peak success",
                               "logit spread E-P (last 20 episodes)", "r(s_a)", "mean Q", "wall s/run"], rows)

@@ -49,6 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
     task.add_argument("--subsampling", type=int, default=None,
                       help="keep every N-th expert step (default: 1 for the Kuka and toy tasks, as the paper "
                            "did for Kuka; 20 otherwise, the paper's MuJoCo setting)")
+    task.add_argument("--keep-idle", action="store_true",
+                      help="keep demonstration steps with a zero action (teleoperation pauses; dropped by default)")
 
     algo = p.add_argument_group("algorithm")
     algo.add_argument("--algo", default="dac", choices=sorted(VARIANT_HELP),
@@ -156,7 +158,7 @@ def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
     else:
         assert args.algo in VARIANTS
         base = AgentConfig(subsampling=subsampling, normalize_observations=args.normalize_obs,
-                           start_steps=args.start_steps, schedule=args.schedule,
+                           keep_idle_expert_steps=args.keep_idle, start_steps=args.start_steps, schedule=args.schedule,
                            updates_per_step=args.updates_per_step,
                            td3=TD3Config(actor_hidden=hidden, critic_hidden=hidden),
                            discriminator=DiscriminatorConfig(

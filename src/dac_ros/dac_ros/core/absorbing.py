@@ -143,15 +143,38 @@ def subsample(transitions: Transitions, rate: int, offset: int) -> Transitions:
     return kept._replace(weights=weights)
 
 
+#: An action whose every component is at most this in magnitude is idle (a zero displacement).
+IDLE_ACTION = 1e-6
+
+
+def drop_idle(transitions: Transitions) -> Transitions:
+    """Remove the ordinary idle transitions (zero action, mask 1) of one wrapped episode.
+
+    Teleoperated demonstrations hold many: the operator's reaction time, pauses,
+    re-clutching (about half the steps of the synthetic operator's Kuka-Reach
+    episodes). Kept, they teach the discriminator that standing still is expert
+    behaviour. Each transition ``(s, a, s')`` is a valid sample on its own, so
+    removing some leaves the rest valid; the step into a terminal state and the
+    absorbing transition are always kept.
+    """
+    idle = (np.abs(transitions.actions).max(axis=1) <= IDLE_ACTION) & (transitions.masks == NOT_DONE)
+    return transitions.select(~idle) if idle.any() and not idle.all() else transitions
+
+
 def expert_transitions(episodes: list[Episode], absorbing: bool = True, subsampling: int = 1,
-                       rng: np.random.Generator | None = None) -> Transitions:
-    """Wrap and subsample expert episodes, a fresh random offset per episode."""
+                       rng: np.random.Generator | None = None, keep_idle: bool = False) -> Transitions:
+    """Wrap and subsample expert episodes, a fresh random offset per episode.
+
+    Idle transitions are dropped first (see :func:`drop_idle`) unless ``keep_idle``.
+    """
     if not episodes:
         raise ValueError("no expert episodes")
     rng = np.random.default_rng(0) if rng is None else rng
     parts = []
     for episode in episodes:
         wrapped = wrap_episode(episode, absorbing)
+        if not keep_idle:
+            wrapped = drop_idle(wrapped)
         offset = int(rng.integers(subsampling)) if subsampling > 1 else 0
         parts.append(subsample(wrapped, subsampling, offset))
     return Transitions.concatenate(parts)

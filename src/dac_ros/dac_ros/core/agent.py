@@ -119,9 +119,11 @@ class DACAgent:
                 raise ValueError(f"expert episode of dims ({ep.obs_dim}, {ep.act_dim}) for an agent of "
                                  f"({self.obs_dim}, {self.act_dim})")
         rng = np.random.default_rng([self.seed, 1])
-        data = expert_transitions(episodes, absorbing=cfg.absorbing, subsampling=cfg.subsampling, rng=rng)
+        data = expert_transitions(episodes, absorbing=cfg.absorbing, subsampling=cfg.subsampling, rng=rng,
+                                  keep_idle=cfg.keep_idle_expert_steps)
         if cfg.normalize_observations:
-            stats = expert_transitions(episodes, absorbing=cfg.absorbing, subsampling=1)
+            stats = expert_transitions(episodes, absorbing=cfg.absorbing, subsampling=1,
+                                       keep_idle=cfg.keep_idle_expert_steps)
             self.normalizer = ObservationNormalizer.from_transitions(stats)
             data = self.normalizer.transitions(data)
         self.expert = TransitionBuffer(self.obs_dim + 1, self.act_dim, data.size, self.generator)
@@ -142,7 +144,8 @@ class DACAgent:
                 raise ValueError(f"expert episode of dims ({ep.obs_dim}, {ep.act_dim}) for an agent of "
                                  f"({self.obs_dim}, {self.act_dim})")
         rng = np.random.default_rng([self.seed, 2, len(self.expert)])
-        data = expert_transitions(episodes, absorbing=cfg.absorbing, subsampling=cfg.subsampling, rng=rng)
+        data = expert_transitions(episodes, absorbing=cfg.absorbing, subsampling=cfg.subsampling, rng=rng,
+                                  keep_idle=cfg.keep_idle_expert_steps)
         if self.normalizer is not None:
             data = self.normalizer.transitions(data)
         old = self.expert.state_dict()["data"]

@@ -72,6 +72,9 @@ class AgentConfig:
     absorbing: bool = documented(True, "learn absorbing-state rewards (DAC); off = the classic done mask")
     subsampling: int = documented(20, "keep every N-th expert transition, random offset per trajectory, absorbing "
                               "ones always (paper MuJoCo: 20; Kuka tasks: 1)")
+    keep_idle_expert_steps: bool = documented(False, "keep demonstration steps whose action is zero (teleoperation "
+                                             "pauses); by default they are dropped from the expert buffer, "
+                                             "which otherwise rewards standing still")
     normalize_observations: bool = documented(False, "standardise observations with the expert's mean and std (Orsini "
                                              "et al. 2021); off in the paper")
     start_steps: int = documented(1000, "uniformly random exploration steps before training starts (paper: 1000)")

@@ -1,0 +1,26 @@
+"""Idle (zero-action) demonstration steps are dropped from the expert buffer, except the ends."""
+import numpy as np
+
+from dac_ros.core.absorbing import ABSORBING, DONE, NOT_DONE, drop_idle, expert_transitions, wrap_episode
+from dac_ros.core.episodes import Episode
+
+
+def _episode(actions, terminated=True):
+    actions = np.asarray(actions, np.float32)
+    obs = np.arange(len(actions), dtype=np.float32)[:, None] * np.ones((1, 2), np.float32)
+    return Episode(obs, actions, obs + 1, terminated=terminated)
+
+
+def test_idle_steps_are_dropped_but_the_terminal_and_absorbing_rows_stay():
+    ep = _episode([[0, 0], [0.5, 0], [0, 0], [0, -0.2], [0, 0]])   # the last (terminal) step is idle too
+    kept = drop_idle(wrap_episode(ep, absorbing=True))
+    np.testing.assert_array_equal(kept.observations[:, 0], [1, 3, 4, 0])       # rows 1, 3, terminal 4, absorbing
+    np.testing.assert_array_equal(kept.masks, [NOT_DONE, NOT_DONE, DONE, ABSORBING])
+
+
+def test_expert_transitions_drop_idle_by_default_and_keep_them_on_request():
+    ep = _episode([[0, 0], [1, 1], [0, 0]], terminated=False)                  # truncated: no terminal row
+    assert expert_transitions([ep], absorbing=True).size == 1
+    assert expert_transitions([ep], absorbing=True, keep_idle=True).size == 3
+    moving = _episode([[0.1, 0], [0, 0.3]])
+    assert expert_transitions([moving], absorbing=True).size == 3                # nothing idle: 2 steps + absorbing
