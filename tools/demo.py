@@ -1,6 +1,6 @@
 """``make demo``: record demonstrations over ROS, train DAC over ROS, evaluate, report.
 
-    make demo                                   # Kuka-Reach, 20 demonstrations, 6000 env steps, seed 0
+    make demo                                   # Kuka-Reach, 20 demonstrations, 12000 env steps, seed 0
     make demo DEMO_ARGS="--demos 5 --steps 1500 --out runs/tiny"
 
 Stages, each a set of the project's nodes started with ``ros2run`` (their logs
@@ -130,19 +130,27 @@ def train(procs: Processes, args: argparse.Namespace, session: Path, run_dir: Pa
                           f"dense_eval_until:={args.steps}", f"checkpoint_every:={args.eval_every}")
     metrics = run_dir / "metrics.jsonl"
     seen = 0
+
+    def show_new_evaluations() -> int:
+        evals = evaluations(run_dir) if metrics.exists() else []
+        for r in evals[seen:]:
+            say(f"train: {r['env_steps']:>6} env steps  evaluation success {r['success_rate']:.2f} "
+                f"({args.eval_episodes} episodes, mean length {r['mean_length']:.1f})")
+        return len(evals)
+
     while learner.poll() is None:
         procs.check_alive()
-        if metrics.exists():
-            rows = [json.loads(line) for line in metrics.read_text().splitlines() if line.strip()]
-            evals = [r for r in rows if r.get("kind") == "eval"]
-            for r in evals[seen:]:
-                say(f"train: {r['env_steps']:>6} env steps  evaluation success {r['success_rate']:.2f} "
-                    f"({args.eval_episodes} episodes, mean length {r['mean_length']:.1f})")
-            seen = len(evals)
+        seen = show_new_evaluations()
         time.sleep(1.0)
+    show_new_evaluations()
     if learner.returncode != 0:
         raise RuntimeError(f"dac_learner exited with {learner.returncode}; see {procs.logs / 'dac_learner.log'}")
     procs.stop_all()
+
+
+def evaluations(run_dir: Path) -> list[dict]:
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    return [r for r in rows if r.get("kind") == "eval"]
 
 
 def rollout_gif(checkpoint: Path, task: str, path: Path, episodes: int, seed: int) -> dict:
@@ -184,9 +192,9 @@ def main() -> int:
     parser.add_argument("--demos", type=int, default=20, help="demonstrations to record")
     parser.add_argument("--operator", choices=sorted(OPERATORS), default="practised",
                         help="the synthetic operator's skill (see OPERATORS)")
-    parser.add_argument("--steps", type=int, default=6000, help="environment-step budget of the training")
+    parser.add_argument("--steps", type=int, default=12000, help="environment-step budget of the training")
     parser.add_argument("--seed", type=int, default=0, help="seed of the operator, the layouts and the learner")
-    parser.add_argument("--eval-every", type=int, default=500, help="environment steps between evaluations")
+    parser.add_argument("--eval-every", type=int, default=1000, help="environment steps between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=30, help="noise-free episodes per evaluation")
     parser.add_argument("--gif-episodes", type=int, default=3, help="episodes in the rollout GIF")
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "demo",
@@ -225,8 +233,7 @@ def main() -> int:
     finally:
         procs.stop_all()
 
-    evals = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
-    evals = [r for r in evals if r.get("kind") == "eval"]
+    evals = evaluations(run_dir)
     last, best = evals[-1], max(evals, key=lambda r: r["success_rate"])
     total = time.monotonic() - start
     report = "\n".join([

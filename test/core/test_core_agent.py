@@ -115,8 +115,8 @@ def test_warmup_actions_are_random_then_the_policy_acts(demos):
 def test_every_variant_updates(demos, name):
     agent = DACAgent(4, 2, variant(name, SMALL), demos, seed=0)
     fill(agent, 40)
-    stats = agent.update(4)
-    assert all(math.isfinite(v) for v in stats.values())
+    stats = agent.update()  # every booked update: discriminator steps, then TD3 steps
+    assert stats["td3_steps"] > 0 and all(math.isfinite(v) for v in stats.values())
     if name == "fixed-gail":
         assert "disc_loss" not in stats and stats["reward"] == pytest.approx(math.log(2))
     if name == "logd":
@@ -152,3 +152,20 @@ def test_behavioural_cloning_fits_and_round_trips(demos, tmp_path):
     restored = BCAgent.from_state_dict(torch.load(tmp_path / "bc.pt", weights_only=True))
     o = demos[0].observations[0]
     np.testing.assert_array_equal(bc.act(o), restored.act(o))
+
+
+def test_booked_updates_give_the_same_networks_in_chunks(demos):
+    """update(T) and T/4 calls of update(4) run the same steps in the same order."""
+    whole, chunked = (DACAgent(4, 2, SMALL, demos, seed=0) for _ in range(2))
+    for agent in (whole, chunked):
+        fill(agent, 60)
+    booked = whole.pending_updates
+    assert booked > 8
+    whole.update()
+    first = chunked.update(4)
+    assert first["discriminator_steps"] == 8 and first["td3_steps"] == 0   # the batch's discriminator steps first
+    while chunked.pending_updates:
+        chunked.update(4)
+    assert chunked.td3_steps == whole.td3_steps == booked and chunked.discriminator_steps == booked
+    probe = np.linspace(-1, 1, 4).astype(np.float32)
+    np.testing.assert_array_equal(chunked.act(probe, explore=False), whole.act(probe, explore=False))

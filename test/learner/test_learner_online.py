@@ -62,13 +62,14 @@ class FakeSims:
                                                terminated, truncated, reward)
 
 
-@pytest.mark.parametrize("schedule", ["episode", "step"])
-def test_one_simulator_without_lag_learns_exactly_like_the_in_process_trainer(schedule):
+@pytest.mark.parametrize("schedule,chunk", [("episode", 1000), ("step", 1000), ("episode", 4), ("step", 3)])
+def test_one_simulator_without_lag_learns_exactly_like_the_in_process_trainer(schedule, chunk):
+    """Also when the updates run in small chunks, as the node runs them between callbacks."""
     reference_agent = small_agent(schedule=schedule)
     reference = TrainingLoop(reference_agent, PointReach(), PointReach(), LOOP).run()
     learner = OnlineLearner(small_agent(schedule=schedule), ["sim0"], PointReach.obs_dim, PointReach.act_dim,
                             OnlineConfig(loop=LOOP, max_update_lag=0))
-    FakeSims(["sim0"]).run(learner)
+    FakeSims(["sim0"]).run(learner, max_updates_per_poll=chunk)
     # Same data in the same order, same updates: the very same networks.
     assert learner.agent.td3_steps == reference_agent.td3_steps > 0
     probes = np.random.default_rng(0).uniform(-1, 1, size=(20, PointReach.obs_dim)).astype(np.float32)

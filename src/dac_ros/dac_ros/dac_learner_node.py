@@ -45,6 +45,8 @@ PARAMS = [
     Param("task", "KukaReach-v0", "Task name (KukaReach-v0 or KukaPushNext-v0); fixes the observation size."),
     Param("demos", [""], "Demonstration bags: bag directories, session directories or globs (train)."),
     Param("scripted_demos", 0, "Use this many scripted-expert demonstrations instead of bags (train)."),
+    Param("scripted_demo_noise", 0.1, "Std of the scripted expert's action noise (noisy demonstrations)."),
+    Param("subsampling", 1, "Keep every N-th demonstration step (1 for the Kuka tasks, as the paper)."),
     Param("algo", "dac", "Algorithm variant (dac, gail, logd, ... as dac_train --algo; not bc)."),
     Param("seed", 0, "Seed of the agent and of the training episodes."),
     Param("total_steps", 5000, "Environment-step budget (train); the node exits when it is reached."),
@@ -131,7 +133,8 @@ class DacLearner(Node):
             self.get_logger().info(f"resuming {latest} at {agent.env_steps} env steps")
         else:
             demos = self._demonstrations(Episode)
-            agent = DACAgent(self.obs_dim, self.act_dim, variant(p["algo"], AgentConfig(start_steps=p["start_steps"])),
+            agent = DACAgent(self.obs_dim, self.act_dim, variant(p["algo"], AgentConfig(start_steps=p["start_steps"],
+                                                                                  subsampling=p["subsampling"])),
                              demos, seed=p["seed"])
             lengths = [len(d) for d in demos]
             self.get_logger().info(f"{len(demos)} demonstrations, {sum(lengths)} steps")
@@ -151,6 +154,7 @@ class DacLearner(Node):
             from dac_kuka_sim.experts import collect_demonstrations
 
             return [episode_type.from_dict(d) for d in collect_demonstrations(p["task"], p["scripted_demos"],
+                                                                                 noise=p["scripted_demo_noise"],
                                                                                  seed=p["seed"])]
         paths = [d for d in p["demos"] if d]
         if not paths:

@@ -107,7 +107,8 @@ class DACAgent:
         self.actor_steps = 0  # actor updates
         self.discriminator_steps = 0
         self._episode_steps = 0  # steps of the episode in progress
-        self._owed = 0.0  # updates booked by the schedule, not yet run
+        self._owed = 0.0  # discriminator steps booked by the schedule, not yet run
+        self._owed_td3 = 0.0  # TD3 steps booked, not yet run (they follow their batch's discriminator steps)
         self._target_params = [*self.critic_target.parameters(), *self.actor_target.parameters()]
         self._online_params = [*self.critic.parameters(), *self.actor.parameters()]
 
@@ -177,12 +178,16 @@ class DACAgent:
         self._episode_steps += 1
         training = self.env_steps >= self.config.start_steps
         if self.config.schedule == "step" and training:
-            self._owed += self.config.updates_per_step
+            self._book(self.config.updates_per_step)
         if terminated or truncated:
             if self.config.schedule == "episode" and training:
-                self._owed += self._episode_steps
+                self._book(self._episode_steps)
             self._episode_steps = 0
             self.episodes += 1
+
+    def _book(self, updates: float) -> None:
+        self._owed += updates        # discriminator steps owed
+        self._owed_td3 += updates    # TD3 steps owed
 
     def end_episode(self) -> None:
         """The stream was cut after the last observed step without ``terminated`` or ``truncated``
@@ -190,7 +195,7 @@ class DACAgent:
         if self._episode_steps == 0:
             return
         if self.config.schedule == "episode" and self.env_steps >= self.config.start_steps:
-            self._owed += self._episode_steps
+            self._book(self._episode_steps)
         self._episode_steps = 0
         self.episodes += 1
 
@@ -227,13 +232,17 @@ class DACAgent:
 
     @property
     def pending_updates(self) -> int:
-        """Updates booked by the schedule and not yet run."""
-        return int(self._owed)
+        """Updates booked by the schedule and not yet (fully) run."""
+        return int(max(self._owed, self._owed_td3))
 
     def update(self, num_updates: int | None = None) -> dict[str, float]:
-        """Run ``num_updates`` (default: the booked ones) discriminator steps, then as many TD3 steps.
+        """Run ``num_updates`` updates' worth of work (default: every booked one) and return statistics.
 
-        Updates run here count against the booked ones (a caller may run them in chunks).
+        One update is one discriminator step and one TD3 step. Booked updates run in the
+        paper's order, all of a batch's discriminator steps before its TD3 steps, however
+        the work is split: ``update(4)`` called ``T`` / 4 times gives the very same networks
+        as one ``update(T)`` (the ROS learner runs them in such chunks). Updates beyond the
+        booked ones run as extra ones.
 
         Returns:
             Means over this call of the statistics of each step (empty if nothing ran):
@@ -243,19 +252,31 @@ class DACAgent:
             states), plus the counters.
         """
         if num_updates is None:
-            num_updates = int(self._owed)
-        # Explicit updates use up booked ones first, so a caller can run the owed work in chunks.
-        self._owed = max(0.0, self._owed - num_updates)
+            num_updates = self.pending_updates
         if num_updates <= 0 or len(self.replay) == 0:
             return {}
         if self.config.imitation and self.expert is None:
             raise RuntimeError(f"reward {self.config.reward!r} needs expert episodes")
+        extra = num_updates - self.pending_updates
+        if extra > 0:  # explicit updates beyond the booked ones
+            self._owed += extra
+            self._owed_td3 += extra
+        trains_discriminator = self.discriminator_optimizer is not None
+        budget = num_updates * (2 if trains_discriminator else 1)   # steps of work
         stats = _Stats()
-        if self.discriminator_optimizer is not None:
-            for _ in range(num_updates):
-                self._discriminator_step(stats)
-        for _ in range(num_updates):
-            self._td3_step(stats)
+        if not trains_discriminator:
+            self._owed = 0.0
+        while budget > 0 and self._owed >= 1:
+            self._discriminator_step(stats)
+            self._owed -= 1
+            budget -= 1
+        if self._owed < 1:  # this batch's discriminator steps are done: its TD3 steps may run
+            while budget > 0 and self._owed_td3 >= 1:
+                self._td3_step(stats)
+                self._owed_td3 -= 1
+                budget -= 1
+        if not stats.sums:
+            return {}
         out = stats.means()
         if self.config.absorbing and self.discriminator is not None:
             out.update(self.absorbing_values())
@@ -388,7 +409,8 @@ class DACAgent:
             "counters": {"env_steps": self.env_steps, "episodes": self.episodes, "td3_steps": self.td3_steps,
                          "actor_steps": self.actor_steps,
                          "discriminator_steps": self.discriminator_steps,
-                         "episode_steps": self._episode_steps, "owed": self._owed},
+                         "episode_steps": self._episode_steps, "owed": self._owed,
+                         "owed_td3": self._owed_td3},
             "torch_rng": self.generator.get_state(),
             "numpy_rng": self.rng.bit_generator.state,
         }
@@ -429,6 +451,7 @@ class DACAgent:
         self.td3_steps, self.discriminator_steps = int(c["td3_steps"]), int(c["discriminator_steps"])
         self.actor_steps = int(c["actor_steps"])
         self._episode_steps, self._owed = int(c["episode_steps"]), float(c["owed"])
+        self._owed_td3 = float(c.get("owed_td3", c["owed"]))
         self.generator.set_state(state["torch_rng"])
         self.rng.bit_generator.state = state["numpy_rng"]
 

@@ -1,0 +1,81 @@
+"""dac_learner against kuka_sim, both real processes: online learning, and bad messages kept out."""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+
+def _evaluations(run_dir):
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    return [r for r in rows if r["kind"] == "eval"]
+
+
+def _wait_exit(proc, timeout: float, ros_client=None) -> int:
+    deadline = time.monotonic() + timeout
+    while proc.alive() and time.monotonic() < deadline:
+        if ros_client is not None:
+            ros_client.spin_for(0.2)
+        else:
+            time.sleep(0.2)
+    assert not proc.alive(), f"{proc.name} still running after {timeout} s:\n{proc.log()[-4000:]}"
+    return proc.popen.returncode
+
+
+def test_online_training_over_ros_beats_the_random_policy(node_process, tmp_path):
+    """4000 env steps of DAC over topics from 20 scripted demonstrations, evaluated before and after.
+
+    With ``max_update_lag`` 0 the learner runs exactly the in-process schedule, so this
+    run is deterministic; the random policy (the first evaluation) never succeeds.
+    """
+    run_dir = tmp_path / "run"
+    node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", "__ns:=/s0")
+    learner = node_process("dac_ros", "dac_learner", "--ros-args", "-p", "sim_namespaces:=['/s0']",
+                           "-p", f"run_dir:={run_dir}", "-p", "scripted_demos:=20", "-p", "total_steps:=4000",
+                           "-p", "max_update_lag:=0", "-p", "eval_episodes:=20", "-p", "eval_every:=4000",
+                           "-p", "dense_eval_until:=0", "-p", "checkpoint_every:=4000")
+    assert _wait_exit(learner, 400) == 0, learner.log()[-4000:]
+    evals = _evaluations(run_dir)
+    assert [r["env_steps"] for r in evals] == [0, 4000]
+    assert evals[0]["success_rate"] == 0.0
+    assert evals[-1]["success_rate"] >= 0.5, [(r["env_steps"], r["success_rate"]) for r in evals]
+
+
+@pytest.mark.parametrize("case", ["short_observation", "nan_action", "unknown_episode"])
+def test_bad_transitions_are_rejected_by_the_node_and_never_stored(node_process, ros_client, tmp_path, case):
+    import torch
+    from rclpy.qos import QoSProfile, QoSReliabilityPolicy
+
+    from dac_msgs.msg import Transition
+
+    run_dir = tmp_path / "run"
+    node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", "__ns:=/s0")
+    learner = node_process("dac_ros", "dac_learner", "--ros-args", "-p", "sim_namespaces:=['/s0']",
+                           "-p", f"run_dir:={run_dir}", "-p", "scripted_demos:=2", "-p", "total_steps:=400",
+                           "-p", "eval_episodes:=1", "-p", "eval_every:=400", "-p", "dense_eval_until:=0",
+                           "-p", "checkpoint_every:=400")
+    pub = ros_client.node.create_publisher(Transition, "/s0/transition",
+                                           QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE))
+    marker = 7.0  # no simulator observation has every entry at 7 (positions are metres, rotations in [-1, 1])
+    bad = Transition()
+    bad.episode_id, bad.step = 10**9 if case == "unknown_episode" else 0, 0
+    size = 41 if case == "short_observation" else 42
+    bad.observation = [marker] * size
+    bad.next_observation = [marker] * size
+    bad.action = [float("nan"), 0.0, 0.0] if case == "nan_action" else [0.1, 0.0, 0.0]
+    assert ros_client.spin_until(lambda: pub.get_subscription_count() > 0, timeout=60), learner.log()[-3000:]
+    deadline = time.monotonic() + 300
+    while learner.alive() and time.monotonic() < deadline:
+        pub.publish(bad)
+        ros_client.spin_for(0.05)
+    assert _wait_exit(learner, 1) == 0, learner.log()[-4000:]
+    assert "rejected a transition" in learner.log()
+    agent_state = torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=True)
+    rows = agent_state["replay"]["data"].numpy()
+    assert np.isfinite(rows).all()
+    assert not np.any(np.all(rows[:, :size] == marker, axis=1)), "a bad transition reached the replay buffer"
+    assert agent_state["counters"]["env_steps"] == 400
