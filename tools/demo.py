@@ -1,6 +1,6 @@
 """``make demo``: record demonstrations over ROS, train DAC over ROS, evaluate, report.
 
-    make demo                                   # Kuka-Reach, 20 demonstrations, 12000 env steps, seed 0
+    make demo                                   # Kuka-Reach, 20 demonstrations, 10000 env steps, seed 0
     make demo DEMO_ARGS="--demos 5 --steps 1500 --out runs/tiny"
 
 Stages, each a set of the project's nodes started with ``ros2run`` (their logs
@@ -37,8 +37,7 @@ ROS2RUN = ROOT / "tools" / "bin" / "ros2run"
 
 #: synthetic_teleop settings of each operator. ``novice`` is the node's default (slow moves,
 #: a detour toward a wrong block in 15% of episodes, a pause in 25% of moves); ``practised``
-#: moves faster and without detours. Measured in-process on 20 Kuka-Reach demonstrations,
-#: seed 0: DAC 53% success at 6k env steps from the novice, 97% from the practised operator.
+#: moves faster, without detours and rarely pauses.
 OPERATORS = {
     "practised": ("speed_min:=0.2", "speed_max:=0.3", "detour_probability:=0.0", "hesitation_probability:=0.05"),
     "novice": (),
@@ -190,9 +189,9 @@ def main() -> int:
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("--task", default="KukaReach-v0", help="KukaReach-v0 or KukaPushNext-v0")
     parser.add_argument("--demos", type=int, default=20, help="demonstrations to record")
-    parser.add_argument("--operator", choices=sorted(OPERATORS), default="practised",
+    parser.add_argument("--operator", choices=sorted(OPERATORS), default="novice",
                         help="the synthetic operator's skill (see OPERATORS)")
-    parser.add_argument("--steps", type=int, default=12000, help="environment-step budget of the training")
+    parser.add_argument("--steps", type=int, default=10000, help="environment-step budget of the training")
     parser.add_argument("--seed", type=int, default=0, help="seed of the operator, the layouts and the learner")
     parser.add_argument("--eval-every", type=int, default=1000, help="environment steps between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=30, help="noise-free episodes per evaluation")

@@ -1,0 +1,61 @@
+"""The README's generated tables: every node's parameters, from the code that declares them.
+
+    python tools/readme_tables.py          # rewrite the tables in README.md
+    python tools/readme_tables.py --check  # exit 1 if README.md is out of date (a test runs this)
+
+A table sits between ``<!-- params NODE -->`` and ``<!-- /params -->``.
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def tables() -> dict[str, str]:
+    """``{node: markdown table}`` for every node."""
+    from dac_kuka_sim import kuka_sim_node
+    from dac_ros import dac_learner_node, demo_recorder_node, synthetic_teleop_node
+    from dac_ros.ros_params import Param, markdown_table
+
+    sim = [Param(name, default, kuka_sim_node.DESCRIPTIONS[name])
+           for name, default in vars(kuka_sim_node.Parameters()).items()]
+    return {"kuka_sim": markdown_table(sim),
+            "demo_recorder": markdown_table(demo_recorder_node.PARAMS),
+            "synthetic_teleop": markdown_table(synthetic_teleop_node.PARAMS),
+            "dac_learner": markdown_table(dac_learner_node.PARAMS)}
+
+
+def render(text: str) -> str:
+    """``text`` with every marked table replaced by the generated one."""
+    generated = tables()
+
+    def replace(match: re.Match) -> str:
+        node = match.group(1)
+        if node not in generated:
+            raise KeyError(f"README marks a table for unknown node {node!r}")
+        return f"<!-- params {node} -->\n{generated[node]}\n<!-- /params -->"
+
+    return re.sub(r"<!-- params (\w+) -->\n.*?<!-- /params -->", replace, text, flags=re.S)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--check", action="store_true", help="only check; exit 1 if out of date")
+    args = parser.parse_args()
+    text = README.read_text()
+    new = render(text)
+    if args.check:
+        if new != text:
+            print("README.md parameter tables are out of date: run python tools/readme_tables.py", file=sys.stderr)
+            return 1
+        return 0
+    README.write_text(new)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
