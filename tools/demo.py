@@ -13,9 +13,9 @@ are in ``<out>/logs``):
    bags as demonstrations); the learner evaluates without noise as it goes and
    exits at the step budget, leaving ``<out>/run`` (config, metrics,
    checkpoints, learning curve);
-3. **report**: the last evaluation, a rollout GIF of the trained policy
-   rendered in-process from the checkpoint with the same simulator library,
-   and ``<out>/report.md``.
+3. **report**: the last and the best evaluation, a rollout GIF of the policy at
+   its best evaluation (``checkpoints/best.pt``) rendered in-process with the
+   same simulator library, and ``<out>/report.md``.
 
 Ctrl-C stops every process (SIGINT, then SIGKILL after a grace period) and
 exits 130. Nothing here is specific to the demo: it is the path a user takes
@@ -216,8 +216,8 @@ def main() -> int:
         run_dir = out / "run"
         train(procs, args, session, run_dir)
         times["train"] = time.monotonic() - start - times["record"]
-        say("rendering a rollout of the trained policy")
-        checkpoint = run_dir / "checkpoints" / "latest.pt"
+        say("rendering a rollout of the trained policy (its best evaluation's checkpoint)")
+        checkpoint = run_dir / "checkpoints" / "best.pt"
         gif = out / "rollout.gif"
         shown = rollout_gif(checkpoint, args.task, gif, args.gif_episodes, seed=2_000_000 + args.seed)
         times["report"] = time.monotonic() - start - times["record"] - times["train"]
@@ -244,7 +244,8 @@ def main() -> int:
         f"- wall time: {total:.0f} s (record {times['record']:.0f} s, train {times['train']:.0f} s, "
         f"report {times['report']:.0f} s)",
         f"- demonstrations: {args.demos} synthetic-teleop episodes ({args.operator} operator) in `{session}`",
-        f"- checkpoint: `{checkpoint}`",
+        f"- checkpoints: best `{checkpoint}` (deploy this one: `ros2run dac_ros dac_learner --ros-args -p mode:=deploy "
+        f"-p checkpoint:={checkpoint}`), last `{run_dir / 'checkpoints' / 'latest.pt'}`",
         f"- learning curve: `{run_dir / 'curve.png'}`",
         f"- rollout GIF: `{gif}` ({shown['successes']}/{shown['episodes']} episodes successful)",
         f"- node logs: `{logs}`",

@@ -76,3 +76,21 @@ def test_trainer_runs_behavioural_cloning(tmp_path):
                  "--eval-every", "25", "--dense-eval-until", "0", "--eval-episodes", "2", "--run-dir", str(run),
                  "--no-progress"]) == 0
     assert torch.load(run / "checkpoints" / "latest.pt", weights_only=True)["kind"] == "bc"
+
+
+def test_best_checkpoint_follows_the_best_evaluation(tmp_path):
+    from dac_ros.run_dir import Run
+
+    run = Run(tmp_path / "run")
+    agent = DACAgent(PointReach.obs_dim, PointReach.act_dim, variant("td3"), seed=0)
+    best = run.checkpoints / "best.pt"
+    assert run.record_evaluation(agent, {"env_steps": 0, "success_rate": 0.2})
+    first = best.stat().st_mtime_ns
+    assert not run.record_evaluation(agent, {"env_steps": 10, "success_rate": 0.1})   # worse: kept
+    assert not run.record_evaluation(agent, {"env_steps": 20, "success_rate": 0.2})   # a tie: the earlier stays
+    assert best.stat().st_mtime_ns == first
+    agent.env_steps = 30
+    assert run.record_evaluation(agent, {"env_steps": 30, "success_rate": 0.5})
+    state = torch.load(best, weights_only=True)
+    assert state["counters"]["env_steps"] == 30 and "replay" not in state
+    assert [r["env_steps"] for r in run.evaluations()] == [0, 10, 20, 30]

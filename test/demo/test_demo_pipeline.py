@@ -47,7 +47,9 @@ def test_tiny_demo_runs_end_to_end_and_leaves_every_artifact(tmp_path):
     gif = Image.open(out / "rollout.gif")
     assert gif.format == "GIF" and gif.n_frames > 10
     report = (out / "report.md").read_text()
-    for promised in (out / "demos" / "synthetic", run / "checkpoints" / "latest.pt", run / "curve.png",
+    assert (run / "checkpoints" / "best.pt").is_file()
+    for promised in (out / "demos" / "synthetic", run / "checkpoints" / "latest.pt", run / "checkpoints" / "best.pt",
+                     run / "curve.png",
                      out / "rollout.gif", "evaluation success", "wall time", "env steps"):
         assert str(promised) in report, (promised, report)
     for name in ("record_sim", "synthetic_teleop", "demo_recorder", "train_sim", "dac_learner"):

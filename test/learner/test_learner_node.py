@@ -62,7 +62,8 @@ def test_train_then_resume_then_deploy(node_process, ros_client, tmp_path):
     resumed = DACAgent.from_state_dict(torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=True))
     assert resumed.env_steps == 400
 
-    # Deploy: the commands are the checkpoint's deterministic actions on the observations it sees.
+    # Deploy: the commands are the best checkpoint's deterministic actions on the observations it sees.
+    deployed = DACAgent.from_state_dict(torch.load(run_dir / "checkpoints" / "best.pt", weights_only=True))
     commands, transitions = [], []
     ros_client.node.create_subscription(TwistStamped, "/s0/delta_twist_cmds", commands.append,
                                         QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE))
@@ -74,7 +75,7 @@ def test_train_then_resume_then_deploy(node_process, ros_client, tmp_path):
     ros_client.spin_for(0.3)
     scale = 0.03 * 10.0
     for t in transitions[:5]:
-        expected = resumed.act(np.asarray(t.observation, np.float32), explore=False)
+        expected = deployed.act(np.asarray(t.observation, np.float32), explore=False)
         np.testing.assert_allclose(np.asarray(t.action), expected, atol=1e-6)
     # The deployed policy keeps driving (the simulator auto-resets): its commands reach us once discovered.
     assert ros_client.spin_until(lambda: len(commands) >= 10, timeout=30), deploy.log()[-3000:]

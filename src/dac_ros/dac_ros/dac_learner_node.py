@@ -57,7 +57,8 @@ PARAMS = [
     Param("eval_episodes", 50, "Evaluation episodes (no exploration noise, marked evaluation)."),
     Param("run_dir", "runs/dac_learner", "Run directory (config, metrics, checkpoints, curve); resumed if present."),
     Param("checkpoint_every", 1000, "Environment steps between checkpoints."),
-    Param("checkpoint", "", "Deploy: checkpoint to load (default: <run_dir>/checkpoints/latest.pt)."),
+    Param("checkpoint", "", "Deploy: checkpoint to load (default: <run_dir>/checkpoints/best.pt, the best "
+                            "evaluation's, else latest.pt)."),
     Param("sim_namespaces", [""], "Namespaces of the simulators to drive (one replay buffer for all)."),
     Param("max_step", 0.03, "The simulators' max_step (m per unit action); must match them."),
     Param("control_hz", 10.0, "The simulators' control rate (Hz); must match them."),
@@ -122,7 +123,8 @@ class DacLearner(Node):
         torch.set_num_threads(1)
         latest = self.run_path / "checkpoints" / "latest.pt"
         if p["mode"] == "deploy":
-            path = Path(p["checkpoint"] or latest)
+            best = self.run_path / "checkpoints" / "best.pt"
+            path = Path(p["checkpoint"] or (best if best.exists() else latest))
             agent = DACAgent.from_state_dict(torch.load(path, weights_only=True))
             self.get_logger().info(f"deploying {path} on {self.sims}")
             return agent, None, None
@@ -247,7 +249,7 @@ class DacLearner(Node):
             self.last_stats = stats
         self.dispatch(self.learner.poll())
         for row in self.learner.new_evaluations:
-            self.run.log("eval", row)
+            self.run.record_evaluation(self.agent, row)
             self.get_logger().info(f"evaluation at {row['env_steps']} env steps: success {row['success_rate']:.2f}, "
                                    f"return {row['mean_return']:.2f}")
         self.learner.new_evaluations.clear()

@@ -4,6 +4,8 @@
     <run_dir>/metrics.jsonl          one JSON object a line: evaluations, episodes, checkpoints
     <run_dir>/checkpoints/latest.pt  the agent, replay buffer included (written atomically;
                                      loads with torch.load(weights_only=True))
+    <run_dir>/checkpoints/best.pt    the agent at its best evaluation so far (highest success
+                                     rate, the earliest on ties; no replay buffer): the one to deploy
     <run_dir>/curve.png              the learning curve
 """
 from __future__ import annotations
@@ -33,14 +35,25 @@ class Run:
         rows = [json.loads(line) for line in self.metrics.read_text().splitlines() if line.strip()]
         return [r for r in rows if r["kind"] == "eval"]
 
-    def save(self, agent: Any, name: str = "latest.pt") -> Path:
+    def save(self, agent: Any, name: str = "latest.pt", include_replay: bool = True) -> Path:
         import torch
 
         target = self.checkpoints / name
         tmp = target.with_suffix(".tmp")
-        torch.save(agent.state_dict(include_replay=True), tmp)
+        torch.save(agent.state_dict(include_replay=include_replay), tmp)
         tmp.replace(target)
         return target
+
+    def record_evaluation(self, agent: Any, row: dict[str, Any]) -> bool:
+        """Log an evaluation of ``agent``; if it beats every earlier one of this run (resumed ones
+        included), save the agent as ``best.pt``. Returns whether it did."""
+        earlier = self.evaluations()
+        self.log("eval", row)
+        if earlier and row["success_rate"] <= max(r["success_rate"] for r in earlier):
+            return False
+        path = self.save(agent, "best.pt", include_replay=False)
+        self.log("best", {"env_steps": row.get("env_steps"), "success_rate": row["success_rate"], "path": str(path)})
+        return True
 
     def plot(self, title: str) -> None:
         from dac_ros.plotting import plot_learning_curve

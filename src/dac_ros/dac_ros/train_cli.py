@@ -246,7 +246,7 @@ def _train(args: argparse.Namespace) -> int:
 
     def on_eval(row: dict[str, Any]) -> None:
         last_eval.update(row)
-        run.log("eval", row)
+        run.record_evaluation(agent, row)
         progress.set_postfix(success=f"{row['success_rate']:.2f}", ret=f"{row['mean_return']:.1f}")
 
     if algo == "bc":
