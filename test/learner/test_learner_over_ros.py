@@ -47,13 +47,15 @@ def test_online_training_over_ros_beats_the_random_policy(node_process, tmp_path
 
 @pytest.mark.parametrize("case", ["short_observation", "nan_action", "unknown_episode"])
 def test_bad_transitions_are_rejected_by_the_node_and_never_stored(node_process, ros_client, tmp_path, case):
+    """Bad messages flooding the transition topic of a running learner: warned about, never stored,
+    and training goes on to its budget. (Each rejection reason on its own: test_learner_online.)"""
     import torch
     from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 
     from dac_msgs.msg import Transition
 
     run_dir = tmp_path / "run"
-    node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", "__ns:=/s0")
+    # The learner first, alone: it waits for the simulator, so the bad messages surely meet it running.
     learner = node_process("dac_ros", "dac_learner", "--ros-args", "-p", "sim_namespaces:=['/s0']",
                            "-p", f"run_dir:={run_dir}", "-p", "scripted_demos:=2", "-p", "total_steps:=400",
                            "-p", "eval_episodes:=1", "-p", "eval_every:=400", "-p", "dense_eval_until:=0",
@@ -68,6 +70,10 @@ def test_bad_transitions_are_rejected_by_the_node_and_never_stored(node_process,
     bad.next_observation = [marker] * size
     bad.action = [float("nan"), 0.0, 0.0] if case == "nan_action" else [0.1, 0.0, 0.0]
     assert ros_client.spin_until(lambda: pub.get_subscription_count() > 0, timeout=60), learner.log()[-3000:]
+    for _ in range(20):
+        pub.publish(bad)
+        ros_client.spin_for(0.05)
+    node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", "__ns:=/s0")
     deadline = time.monotonic() + 300
     while learner.alive() and time.monotonic() < deadline:
         pub.publish(bad)
