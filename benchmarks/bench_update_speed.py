@@ -4,7 +4,7 @@ One "full DAC update" is one discriminator step (GAN loss + gradient penalty) pl
 TD3 step (twin critics, the delayed actor every second step, target updates), with the
 reward of the TD3 batch recomputed by the discriminator. SB3's ``TD3.train()`` does the
 TD3 step alone. Same 400-300 networks, batch 100, policy delay 2, one CPU thread,
-Kuka-Reach dimensions (39-dim observation, 3-dim action); buffers pre-filled with random
+Kuka-Reach dimensions (42-dim observation, 3-dim action); buffers pre-filled with random
 transitions. The three are timed in turns, ``--repeats`` times, and medians reported.
 
     python benchmarks/bench_update_speed.py [--updates 200] [--repeats 7]
@@ -25,9 +25,9 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report import markdown_table, write_section  # noqa: E402
 
-from dac_ros.core import AgentConfig, DACAgent, Episode, variant  # noqa: E402
+from dac_ros.core import AgentConfig, DACAgent, Episode, TD3Config, variant  # noqa: E402
 
-OBS_DIM, ACT_DIM = 39, 3
+OBS_DIM, ACT_DIM = 42, 3
 
 
 def random_episode(rng: np.random.Generator, steps: int) -> Episode:
@@ -38,7 +38,9 @@ def random_episode(rng: np.random.Generator, steps: int) -> Episode:
 
 def our_agent(name: str, rng: np.random.Generator, fill: int) -> DACAgent:
     demos = [random_episode(rng, 10) for _ in range(20)]
-    agent = DACAgent(OBS_DIM, ACT_DIM, variant(name, AgentConfig(subsampling=1)),
+    # No actor warm-up: the actor updates every second step from the first, as SB3's does.
+    config = AgentConfig(subsampling=1, td3=TD3Config(actor_warmup_updates=0))
+    agent = DACAgent(OBS_DIM, ACT_DIM, variant(name, config),
                      demos if name != "td3" else None, seed=0)
     while len(agent.replay) < fill:
         agent.add_episode(random_episode(rng, 20))

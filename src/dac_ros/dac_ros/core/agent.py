@@ -298,34 +298,38 @@ class DACAgent:
         weights); penalty at ``alpha * policy + (1 - alpha) * expert``, one ``alpha`` per pair."""
         assert self.discriminator is not None and self.discriminator_optimizer is not None
         assert self.expert is not None
-        cfg = self.config.discriminator
-        d, n = self.discriminator, cfg.batch_size
+        n = self.config.discriminator.batch_size
         policy = self.replay.sample(n)
         expert = self.expert.sample(n)
         alpha = torch.rand(n, generator=self.generator)
+        total, loss, gp, e, p = self._discriminator_losses(policy, expert, alpha)
+        self.discriminator_optimizer.zero_grad(set_to_none=True)
+        total.backward()
+        self.discriminator_optimizer.step()
+        self.discriminator_steps += 1
+        stats.add(disc_loss=loss, disc_gp=gp, expert_logit=e, policy_logit=p, logit_spread=e - p)
+
+    def _discriminator_losses(self, policy: Batch, expert: Batch, alpha: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """``(total, GAN loss, penalty, mean expert logit, mean policy logit)`` of one step (scalars)."""
+        d, lam = self.discriminator, self.config.discriminator.gradient_penalty
+        n = alpha.shape[0]
         gp = torch.zeros(())
         if isinstance(d, Discriminator):
             # One pass over [policy; expert; interpolates], the penalty's gradient in closed form.
             mixed = losses.interpolate([expert.obs_act], [policy.obs_act], alpha)[0]
             logits, grad = d.logits_with_input_grad(torch.cat([policy.obs_act, expert.obs_act, mixed]), n)
             policy_logits, expert_logits = logits[:n], logits[n:2 * n]
-            if cfg.gradient_penalty > 0:
+            if lam > 0:
                 gp = losses.penalty_from_gradients(grad)
         else:  # AIRL: a function of (s, s'); the penalty is taken over both, by autograd
             policy_logits, expert_logits = self._logits(policy), self._logits(expert)
-            if cfg.gradient_penalty > 0:
+            if lam > 0:
                 mixed = losses.interpolate([expert.obs, expert.next_obs, self._next_weight(expert)],
                                            [policy.obs, policy.next_obs, self._next_weight(policy)], alpha)
                 gp = losses.gradient_penalty(lambda s, s2, w: d(s, None, s2, w), mixed, n_differentiable=2)
         loss = losses.discriminator_loss(expert_logits, policy_logits, expert.weights)
-        total = loss + cfg.gradient_penalty * gp if cfg.gradient_penalty > 0 else loss
-        self.discriminator_optimizer.zero_grad(set_to_none=True)
-        total.backward()
-        self.discriminator_optimizer.step()
-        self.discriminator_steps += 1
-        with torch.no_grad():
-            e, p = expert_logits.mean(), policy_logits.mean()
-            stats.add(disc_loss=loss, disc_gp=gp, expert_logit=e, policy_logit=p, logit_spread=e - p)
+        total = loss + lam * gp if lam > 0 else loss
+        return total, loss.detach(), gp.detach(), expert_logits.detach().mean(), policy_logits.detach().mean()
 
     def _rewards(self, batch: Batch) -> torch.Tensor:
         if not self.config.imitation:
@@ -335,21 +339,13 @@ class DACAgent:
     def _td3_step(self, stats: _Stats) -> None:
         cfg = self.config.td3
         batch = self.replay.sample(cfg.batch_size)
-        with torch.no_grad():
-            rewards = self._rewards(batch)
-            next_action = losses.smoothed_target_action(self.actor_target(batch.next_obs), cfg.policy_noise,
-                                                        cfg.noise_clip, self.generator)
-            if self.config.absorbing:
-                next_action = losses.mask_target_action(next_action, batch.masks)
-            next_q = self.critic_target(torch.cat([batch.next_obs, next_action], dim=1))
-            target = losses.td3_target(rewards, next_q, batch.masks, cfg.gamma, self.config.absorbing)
-        q = self.critic(batch.obs_act)
-        critic_loss = losses.critic_loss(q, target)
+        target_noise = torch.randn((cfg.batch_size, self.act_dim), generator=self.generator)
+        critic_loss, q, reward = self._critic_losses(batch, target_noise)
         self.critic_optimizer.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.critic_optimizer.step()
         self.td3_steps += 1
-        stats.add(critic_loss=critic_loss.detach(), q=q.detach()[0].mean(), reward=rewards.mean())
+        stats.add(critic_loss=critic_loss.detach(), q=q, reward=reward)
 
         if self.td3_steps % cfg.policy_delay:
             return
@@ -357,9 +353,7 @@ class DACAgent:
             lr = cfg.actor_lr * cfg.actor_lr_decay ** (self.td3_steps // cfg.actor_lr_decay_every)
             for group in self.actor_optimizer.param_groups:
                 group["lr"] = lr
-            action = self.actor(batch.obs)
-            q1 = self.critic.q1(torch.cat([batch.obs, action], dim=1), detach_parameters=True)
-            actor_loss = losses.actor_loss(q1, batch.masks)
+            actor_loss = self._actor_loss(batch.obs, batch.masks)
             self.actor_optimizer.zero_grad(set_to_none=True)
             actor_loss.backward()
             if cfg.actor_grad_clip > 0:
@@ -368,6 +362,26 @@ class DACAgent:
             self.actor_steps += 1
             stats.add(actor_loss=actor_loss.detach())
         losses.polyak_update_(self._target_params, self._online_params, cfg.tau)
+
+    def _critic_losses(self, batch: Batch, target_noise: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """``(critic loss, mean Q1, mean reward)``; ``target_noise (B, act_dim)`` is N(0, 1) for the
+        target-policy smoothing. The reward and the target carry no gradient."""
+        cfg = self.config.td3
+        with torch.no_grad():
+            rewards = self._rewards(batch)
+            next_action = losses.smoothed_target_action(self.actor_target(batch.next_obs), cfg.policy_noise,
+                                                        cfg.noise_clip, noise=target_noise)
+            if self.config.absorbing:
+                next_action = losses.mask_target_action(next_action, batch.masks)
+            next_q = self.critic_target(torch.cat([batch.next_obs, next_action], dim=1))
+            target = losses.td3_target(rewards, next_q, batch.masks, cfg.gamma, self.config.absorbing)
+        q = self.critic(batch.obs_act)
+        return losses.critic_loss(q, target), q.detach()[0].mean(), rewards.mean()
+
+    def _actor_loss(self, obs: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+        action = self.actor(obs)
+        q1 = self.critic.q1(torch.cat([obs, action], dim=1), detach_parameters=True)
+        return losses.actor_loss(q1, masks)
 
     @torch.no_grad()
     def absorbing_values(self) -> dict[str, float]:

@@ -15,12 +15,16 @@ from dac_ros.core.absorbing import ABSORBING
 
 
 def smoothed_target_action(next_action: torch.Tensor, noise_std: float, noise_clip: float,
-                           generator: torch.Generator | None = None) -> torch.Tensor:
+                           generator: torch.Generator | None = None,
+                           noise: torch.Tensor | None = None) -> torch.Tensor:
     """TD3 target policy smoothing: ``clip(a' + clip(eps, -c, c), -1, 1)``, ``eps ~ N(0, std)``.
 
-    ``next_action (B, act_dim)`` -> ``(B, act_dim)``.
+    ``next_action (B, act_dim)`` -> ``(B, act_dim)``. ``noise``: the standard-normal draws
+    ``(B, act_dim)`` to use (drawn here from ``generator`` when not given).
     """
-    noise = torch.randn(next_action.shape, generator=generator, dtype=next_action.dtype) * noise_std
+    if noise is None:
+        noise = torch.randn(next_action.shape, generator=generator, dtype=next_action.dtype)
+    noise = noise * noise_std
     return (next_action + noise.clamp(-noise_clip, noise_clip)).clamp(-1.0, 1.0)
 
 
