@@ -114,7 +114,7 @@ def main() -> None:
             f"torch {torch.__version__}, stable-baselines3 {stable_baselines3.__version__}, "
             f"{torch.get_num_threads()} thread, Python {platform.python_version()}.\n\n"
             "Actor and critics 400-300 ReLU, discriminator 100-100 tanh, batch 100 (discriminator: 100 policy + "
-            "100 expert + 100 interpolates), policy delay 2, observation 39, action 3. Blocks of "
+            "100 expert + 100 interpolates), policy delay 2, no actor warm-up, observation 42, action 3. Blocks of "
             f"{args.updates} updates, timed in turns, {args.repeats} blocks each.\n\n"
             + markdown_table(["", "updates/s (median)", "range", "vs SB3 train()"], rows)
             + f"\n\nRatio full DAC update / SB3 TD3 train(): **{medians['DAC full update (ours)'] / sb3:.2f}x** "
