@@ -24,7 +24,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report import markdown_table, write_section  # noqa: E402
 
-from dac_ros.core import DACAgent, variant  # noqa: E402
+from dac_ros.core import AgentConfig, DACAgent, TD3Config, variant  # noqa: E402
 from dac_ros.core.evaluation import evaluate  # noqa: E402
 from dac_ros.core.training import LoopConfig, TrainingLoop  # noqa: E402
 from dac_ros.plotting import plot_seed_curves  # noqa: E402
@@ -40,7 +40,9 @@ EVAL_SEED = 1_000_000
 
 def run_ours(task: str, seed: int, steps: int, eval_every: int, episodes: int) -> list[tuple[int, float]]:
     env, eval_env = make_env(task, {}), make_env(task, {})
-    agent = DACAgent(env.observation_space.shape[0], env.action_space.shape[0], variant("td3"), seed=seed)
+    # No actor warm-up (SB3 has none): the two learners get the same schedule.
+    config = variant("td3", AgentConfig(td3=TD3Config(actor_warmup_updates=0)))
+    agent = DACAgent(env.observation_space.shape[0], env.action_space.shape[0], config, seed=seed)
     loop = TrainingLoop(agent, env, eval_env, LoopConfig(total_steps=steps, eval_every=eval_every, dense_eval_until=0,
                                                          eval_episodes=episodes, eval_seed=EVAL_SEED,
                                                          train_seed=seed * 100_003))

@@ -13,9 +13,10 @@ are in ``<out>/logs``):
    bags as demonstrations); the learner evaluates without noise as it goes and
    exits at the step budget, leaving ``<out>/run`` (config, metrics,
    checkpoints, learning curve);
-3. **report**: the last and the best evaluation, a rollout GIF of the policy at
-   its best evaluation (``checkpoints/best.pt``) rendered in-process with the
-   same simulator library, and ``<out>/report.md``.
+3. **report**: the policy at its best evaluation (``checkpoints/best.pt``, the
+   one to deploy) evaluated in-process on held-out layouts (the learner's own
+   evaluations chose it, so they would flatter it), a rollout GIF of it rendered
+   with the same simulator library, and ``<out>/report.md``.
 
 Ctrl-C stops every process (SIGINT, then SIGKILL after a grace period) and
 exits 130. Nothing here is specific to the demo: it is the path a user takes
@@ -152,6 +153,23 @@ def evaluations(run_dir: Path) -> list[dict]:
     return [r for r in rows if r.get("kind") == "eval"]
 
 
+def held_out_evaluation(checkpoint: Path, task: str, episodes: int, seed: int) -> dict:
+    """Success of the checkpoint's noise-free policy on ``episodes`` layouts never used in training
+    or in the learner's evaluations (those chose the checkpoint, so they would flatter it)."""
+    import gymnasium as gym
+    import torch
+
+    import dac_kuka_sim  # noqa: F401  (registers the tasks)
+    from dac_ros.core.agent import DACAgent
+    from dac_ros.core.evaluation import evaluate
+
+    agent = DACAgent.from_state_dict(torch.load(checkpoint, weights_only=True))
+    env = gym.make(f"dac_kuka_sim/{task}")
+    result = evaluate(env, lambda obs: agent.act(obs, explore=False), episodes, seed)
+    env.close()
+    return {"episodes": episodes, **result.as_dict()}
+
+
 def rollout_gif(checkpoint: Path, task: str, path: Path, episodes: int, seed: int) -> dict:
     """Render ``episodes`` noise-free episodes of the checkpoint's policy into one GIF."""
     import gymnasium as gym
@@ -195,6 +213,8 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0, help="seed of the operator, the layouts and the learner")
     parser.add_argument("--eval-every", type=int, default=1000, help="environment steps between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=30, help="noise-free episodes per evaluation")
+    parser.add_argument("--test-episodes", type=int, default=50,
+                        help="held-out episodes on which the deployed (best) checkpoint is evaluated at the end")
     parser.add_argument("--gif-episodes", type=int, default=3, help="episodes in the rollout GIF")
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "demo",
                         help="output directory (bags, run, logs, GIF, report); must not hold a previous demo")
@@ -216,8 +236,10 @@ def main() -> int:
         run_dir = out / "run"
         train(procs, args, session, run_dir)
         times["train"] = time.monotonic() - start - times["record"]
-        say("rendering a rollout of the trained policy (its best evaluation's checkpoint)")
         checkpoint = run_dir / "checkpoints" / "best.pt"
+        say(f"evaluating the best evaluation's checkpoint on {args.test_episodes} held-out layouts")
+        test = held_out_evaluation(checkpoint, args.task, args.test_episodes, seed=3_000_000 + 1000 * args.seed)
+        say("rendering a rollout of it")
         gif = out / "rollout.gif"
         shown = rollout_gif(checkpoint, args.task, gif, args.gif_episodes, seed=2_000_000 + args.seed)
         times["report"] = time.monotonic() - start - times["record"] - times["train"]
@@ -238,9 +260,12 @@ def main() -> int:
     report = "\n".join([
         f"# dac-ros demo: {args.task}",
         "",
-        f"- evaluation success (last, {args.eval_episodes} noise-free episodes over ROS): "
-        f"**{last['success_rate']:.2f}** at {last['env_steps']} env steps (best {best['success_rate']:.2f} "
-        f"at {best['env_steps']})",
+        f"- success of the trained policy (the checkpoint of its best evaluation, at {best['env_steps']} env "
+        f"steps) on {test['episodes']} held-out episodes: **{test['success_rate']:.2f}** "
+        f"(mean length {test['mean_length']:.1f} steps)",
+        f"- evaluations during training ({args.eval_episodes} noise-free episodes over ROS): best "
+        f"{best['success_rate']:.2f} at {best['env_steps']} env steps, last {last['success_rate']:.2f} at "
+        f"{last['env_steps']} (of {args.steps})",
         f"- wall time: {total:.0f} s (record {times['record']:.0f} s, train {times['train']:.0f} s, "
         f"report {times['report']:.0f} s)",
         f"- demonstrations: {args.demos} synthetic-teleop episodes ({args.operator} operator) in `{session}`",

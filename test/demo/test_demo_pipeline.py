@@ -14,7 +14,8 @@ import pytest
 pytestmark = pytest.mark.ros
 
 ROOT = Path(__file__).resolve().parents[2]
-TINY = ["--demos", "2", "--steps", "300", "--eval-every", "150", "--eval-episodes", "2", "--gif-episodes", "1"]
+TINY = ["--demos", "2", "--steps", "300", "--eval-every", "150", "--eval-episodes", "2", "--test-episodes", "3",
+        "--gif-episodes", "1"]
 
 
 def _demo(out: Path, *args: str) -> subprocess.Popen:
@@ -50,7 +51,7 @@ def test_tiny_demo_runs_end_to_end_and_leaves_every_artifact(tmp_path):
     assert (run / "checkpoints" / "best.pt").is_file()
     for promised in (out / "demos" / "synthetic", run / "checkpoints" / "latest.pt", run / "checkpoints" / "best.pt",
                      run / "curve.png",
-                     out / "rollout.gif", "evaluation success", "wall time", "env steps"):
+                     out / "rollout.gif", "held-out episodes", "wall time", "env steps"):
         assert str(promised) in report, (promised, report)
     for name in ("record_sim", "synthetic_teleop", "demo_recorder", "train_sim", "dac_learner"):
         assert (out / "logs" / f"{name}.log").is_file(), name
