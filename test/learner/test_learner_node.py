@@ -9,7 +9,7 @@ import pytest
 
 pytestmark = pytest.mark.ros
 
-TRAIN = ["-p", "scripted_demos:=5", "-p", "start_steps:=100", "-p", "eval_episodes:=3", "-p", "eval_every:=1000",
+TRAIN = ["-p", "scripted_demos:=5", "-p", "agent.start_steps:=100", "-p", "eval_episodes:=3", "-p", "eval_every:=1000",
          "-p", "dense_eval_every:=150", "-p", "dense_eval_until:=1000", "-p", "checkpoint_every:=150",
          "-p", "updates_per_tick:=8"]
 

@@ -85,3 +85,20 @@ def test_bad_transitions_are_rejected_by_the_node_and_never_stored(node_process,
     assert np.isfinite(rows).all()
     assert not np.any(np.all(rows[:, :size] == marker, axis=1)), "a bad transition reached the replay buffer"
     assert agent_state["counters"]["env_steps"] == 400
+
+
+def test_agent_settings_are_node_parameters(node_process, tmp_path):
+    """agent.* parameters reach the agent (the learner writes config.json before any simulator answers)."""
+    run_dir = tmp_path / "run"
+    learner = node_process("dac_ros", "dac_learner", "--ros-args", "-p", f"run_dir:={run_dir}",
+                           "-p", "scripted_demos:=2", "-p", "algo:=gail", "-p", "agent.discriminator.lr:=0.0005",
+                           "-p", "agent.td3.actor_hidden:=[64, 64]", "-p", "agent.start_steps:=10")
+    deadline = time.monotonic() + 60
+    while not (run_dir / "config.json").exists() and time.monotonic() < deadline and learner.alive():
+        time.sleep(0.2)
+    assert (run_dir / "config.json").exists(), learner.log()[-3000:]
+    agent = json.loads((run_dir / "config.json").read_text())["agent"]
+    assert agent["discriminator"]["lr"] == 0.0005 and agent["td3"]["actor_hidden"] == [64, 64]
+    assert agent["start_steps"] == 10 and agent["subsampling"] == 1
+    assert agent["reward"] == "gail" and agent["absorbing"] is False          # from algo
+    assert learner.stop() == 0, learner.log()[-3000:]

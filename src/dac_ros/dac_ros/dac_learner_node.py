@@ -38,7 +38,8 @@ from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 
 from dac_ros.learner import Command, OnlineConfig, OnlineLearner, RejectedTransition, Reset
 from dac_ros.node_runner import run_node
-from dac_ros.ros_params import Param, declare_all
+from dac_ros.core.config import AgentConfig
+from dac_ros.ros_params import Param, dataclass_from_params, dataclass_params, declare_all
 
 PARAMS = [
     Param("mode", "train", "train: learn online from demonstrations; deploy: run a checkpoint's policy."),
@@ -46,11 +47,9 @@ PARAMS = [
     Param("demos", [""], "Demonstration bags: bag directories, session directories or globs (train)."),
     Param("scripted_demos", 0, "Use this many scripted-expert demonstrations instead of bags (train)."),
     Param("scripted_demo_noise", 0.1, "Std of the scripted expert's action noise (noisy demonstrations)."),
-    Param("subsampling", 1, "Keep every N-th demonstration step (1 for the Kuka tasks, as the paper)."),
     Param("algo", "dac", "Algorithm variant (dac, gail, logd, ... as dac_train --algo; not bc)."),
     Param("seed", 0, "Seed of the agent and of the training episodes."),
     Param("total_steps", 5000, "Environment-step budget (train); the node exits when it is reached."),
-    Param("start_steps", 1000, "Random-action warm-up steps."),
     Param("eval_every", 1000, "Environment steps between evaluations."),
     Param("dense_eval_every", 250, "Environment steps between evaluations before dense_eval_until."),
     Param("dense_eval_until", 5000, "Evaluate every dense_eval_every steps until this step."),
@@ -66,6 +65,13 @@ PARAMS = [
     Param("updates_per_tick", 4, "Gradient updates run per executor pass between callbacks."),
     Param("command_timeout", 0.5, "Deploy: zero displacement when no observation arrived for this long (s)."),
 ]
+
+#: The agent's settings (``dac_ros.core.config.AgentConfig``) as ``agent.<field>``,
+#: ``agent.td3.<field>`` and ``agent.discriminator.<field>``, with subsampling 1 (the
+#: paper's Kuka setting); the reward form, absorbing states and the discriminator's kind
+#: come from ``algo``.
+AGENT_DEFAULTS = AgentConfig(subsampling=1)
+PARAMS += dataclass_params("agent", AGENT_DEFAULTS, skip=("reward", "absorbing", "discriminator.kind"))
 
 RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
 RESET_TIMEOUT_S = 5.0
@@ -114,7 +120,7 @@ class DacLearner(Node):
         import torch
 
         from dac_ros.core.agent import DACAgent
-        from dac_ros.core.config import AgentConfig, variant
+        from dac_ros.core.config import variant
         from dac_ros.core.episodes import Episode
         from dac_ros.core.training import LoopConfig
         from dac_ros.run_dir import Run
@@ -132,12 +138,11 @@ class DacLearner(Node):
         if latest.exists():
             agent = DACAgent.from_state_dict(torch.load(latest, weights_only=True))
             agent.end_episode()  # the episode in progress at the checkpoint is not continued
-            self.get_logger().info(f"resuming {latest} at {agent.env_steps} env steps")
+            self.get_logger().info(f"resuming {latest} at {agent.env_steps} env steps (agent settings from it)")
         else:
             demos = self._demonstrations(Episode)
-            agent = DACAgent(self.obs_dim, self.act_dim, variant(p["algo"], AgentConfig(start_steps=p["start_steps"],
-                                                                                  subsampling=p["subsampling"])),
-                             demos, seed=p["seed"])
+            config = variant(p["algo"], dataclass_from_params(AGENT_DEFAULTS, "agent", p))
+            agent = DACAgent(self.obs_dim, self.act_dim, config, demos, seed=p["seed"])
             lengths = [len(d) for d in demos]
             self.get_logger().info(f"{len(demos)} demonstrations, {sum(lengths)} steps")
         loop = LoopConfig(total_steps=p["total_steps"], eval_every=p["eval_every"],
