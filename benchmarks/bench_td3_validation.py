@@ -110,7 +110,7 @@ def main() -> None:
             rows.append([name, x, f"{statistics.median(values):.1f}", ", ".join(f"{v:.0f}" for v in values),
                          f"{statistics.median(seconds[name]):.0f}"])
     body = (f"Command: `python benchmarks/bench_td3_validation.py --task {args.task} --steps {args.steps} "
-            f"--seeds {args.seeds}`. Both learners: 400-300, batch 100, 1000 random steps, updates after each "
+            f"--seeds {args.seeds}`. Both learners: 400-300, batch 100, 1000 random steps, no actor warm-up, updates after each "
             f"episode, exploration N(0, 0.1); evaluation {args.eval_episodes} noise-free episodes on fixed seeds.\n\n"
             + markdown_table(["learner", "env steps", "median return", "per seed", "wall s per run (median)"],
                              rows)
