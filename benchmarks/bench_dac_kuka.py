@@ -58,6 +58,7 @@ def main() -> None:
     parser.add_argument("--demo-noise", type=float, default=0.1)
     parser.add_argument("--variants", nargs="+", default=["dac", "gail", "logd", "bc"])
     parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1")
     parser.add_argument("--steps", type=int, default=5000)
     parser.add_argument("--eval-every", type=int, default=1000)
     parser.add_argument("--dense-eval-every", type=int, default=250)
@@ -74,7 +75,7 @@ def main() -> None:
     cfg = LoopConfig(total_steps=args.steps, eval_every=args.eval_every, dense_eval_every=args.dense_eval_every,
                      dense_eval_until=args.dense_eval_until, eval_episodes=args.eval_episodes)
     results: dict[str, list[dict[str, Any]]] = {v: [] for v in args.variants}
-    for seed in range(args.seeds):
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
         demos = load_demonstrations(args.task, "scripted", args.demos, args.demo_noise, seed, {})
         for name in args.variants:
             start = time.perf_counter()
@@ -113,7 +114,8 @@ def main() -> None:
                      fmt("logit_spread"), fmt("absorbing_reward"), fmt("q"),
                      f"{np.median([o['seconds'] for o in rs]):.0f}"])
     body = (f"Command: `python benchmarks/bench_dac_kuka.py --task {args.task} --demos {args.demos} --steps {args.steps} "
-            f"--seeds {args.seeds} --variants {' '.join(args.variants)}"
+            f"--seeds {args.seeds}" + (f" --first-seed {args.first_seed}" if args.first_seed else "")
+            + f" --variants {' '.join(args.variants)}"
             + (" --normalize-obs" if args.normalize_obs else "") + (f" --disc-lr {args.disc_lr}" if args.disc_lr != 1e-3 else "")
             + f"`. {args.demos} scripted demonstrations per seed (noise {args.demo_noise}, not subsampled), paper "
             f"settings otherwise (with the authors' 1000-update actor warm-up); evaluation: {args.eval_episodes} noise-free episodes on fixed varied seeds, every "
