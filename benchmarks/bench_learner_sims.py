@@ -23,8 +23,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
+sys.path.insert(0, str(ROOT / "tools"))
 
-from processes import ros2run, stop  # noqa: E402
+from node_processes import ros2run, stop  # noqa: E402
 from report import markdown_table, write_section  # noqa: E402
 
 

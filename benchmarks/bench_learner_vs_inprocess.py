@@ -24,8 +24,9 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 from bench_recorder import synthetic_episodes  # noqa: E402
-from processes import ros2run, stop  # noqa: E402
+from node_processes import ros2run, stop  # noqa: E402
 from report import markdown_table, write_section  # noqa: E402
 
 from dac_ros.bags import load_demonstrations  # noqa: E402

@@ -26,9 +26,10 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
+sys.path.insert(0, str(ROOT / "tools"))
 sys.path.insert(0, str(ROOT / "test"))
 
-from processes import ros2run, stop  # noqa: E402
+from node_processes import ros2run, stop  # noqa: E402
 from report import markdown_table, write_section  # noqa: E402
 
 

@@ -32,8 +32,7 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-ROS2RUN = ROOT / "tools" / "bin" / "ros2run"
+from node_processes import ROOT, ros2run, stop
 
 
 #: synthetic_teleop settings of each operator. ``novice`` is the node's default (slow moves,
@@ -53,24 +52,16 @@ class Processes:
         self.running: list[tuple[str, subprocess.Popen]] = []
 
     def start(self, name: str, package: str, executable: str, *params: str) -> subprocess.Popen:
-        args = [str(ROS2RUN), package, executable, "--ros-args"]
+        args = ["--ros-args"]
         for p in params:
             args += ["-p", p]
-        log = open(self.logs / f"{name}.log", "wb")
-        proc = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        proc = ros2run(package, executable, *args, log=self.logs / f"{name}.log", new_session=True)
         self.running.append((name, proc))
         return proc
 
-    def stop(self, proc: subprocess.Popen, grace: float = 15.0) -> int:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(grace)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+    def stop(self, proc: subprocess.Popen) -> int:
         self.running = [(n, p) for n, p in self.running if p is not proc]
-        return proc.returncode
+        return stop(proc, timeout=15.0)
 
     def stop_all(self) -> None:
         for _, proc in reversed(list(self.running)):
