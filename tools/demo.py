@@ -25,7 +25,6 @@ with their own operator, minus the VR controller.
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import subprocess
 import sys
@@ -112,6 +111,8 @@ def record(procs: Processes, args: argparse.Namespace, demos_dir: Path) -> Path:
 
 def train(procs: Processes, args: argparse.Namespace, session: Path, run_dir: Path) -> None:
     """Stage 2: DAC over ROS against a lockstep simulator until the step budget."""
+    from dac_ros.run_dir import Run
+
     procs.start("train_sim", "dac_kuka_sim", "kuka_sim", "mode:=lockstep", f"task:={args.task}",
                 f"seed:={args.seed}")
     learner = procs.start("dac_learner", "dac_ros", "dac_learner", "mode:=train", f"task:={args.task}",
@@ -123,7 +124,7 @@ def train(procs: Processes, args: argparse.Namespace, session: Path, run_dir: Pa
     seen = 0
 
     def show_new_evaluations() -> int:
-        evals = evaluations(run_dir) if metrics.exists() else []
+        evals = Run(run_dir).evaluations() if metrics.exists() else []
         for r in evals[seen:]:
             say(f"train: {r['env_steps']:>6} env steps  evaluation success {r['success_rate']:.2f} "
                 f"({args.eval_episodes} episodes, mean length {r['mean_length']:.1f})")
@@ -137,11 +138,6 @@ def train(procs: Processes, args: argparse.Namespace, session: Path, run_dir: Pa
     if learner.returncode != 0:
         raise RuntimeError(f"dac_learner exited with {learner.returncode}; see {procs.logs / 'dac_learner.log'}")
     procs.stop_all()
-
-
-def evaluations(run_dir: Path) -> list[dict]:
-    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
-    return [r for r in rows if r.get("kind") == "eval"]
 
 
 def held_out_evaluation(checkpoint: Path, task: str, episodes: int, seed: int) -> dict:
@@ -245,7 +241,9 @@ def main() -> int:
     finally:
         procs.stop_all()
 
-    evals = evaluations(run_dir)
+    from dac_ros.run_dir import Run
+
+    evals = Run(run_dir).evaluations()
     last, best = evals[-1], max(evals, key=lambda r: r["success_rate"])
     total = time.monotonic() - start
     report = "\n".join([
