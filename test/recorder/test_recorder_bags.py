@@ -6,6 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dac_kuka_sim.layout import LAYOUT_VERSION
+
 from dac_ros import bag_cli
 from dac_ros.bags import (BagError, EpisodeBagWriter, find_bags, load_demonstrations, next_episode_index, read_bag,
                           read_episodes, safe_name, typestore)
@@ -35,8 +37,12 @@ def summary_cdr(episode_id: int, length: int, success: bool, target: int) -> byt
     return bytes(ts.serialize_cdr(msg, "dac_msgs/msg/EpisodeSummary"))
 
 
+RECORDER_METADATA = {"operator": "alice", "task": "KukaReach-v0", "observation_layout": str(LAYOUT_VERSION)}
+
+
 def write_episode(path: Path, episode_id: int, length: int, terminated: bool, storage: str = "mcap",
-                  rng: np.random.Generator | None = None, target: int = 1, with_summary: bool = True):
+                  rng: np.random.Generator | None = None, target: int = 1, with_summary: bool = True,
+                  metadata: dict | None = None):
     rng = rng or np.random.default_rng(episode_id)
     obs = rng.normal(size=(length + 1, OBS_DIM)).astype(np.float32)
     actions = rng.uniform(-1, 1, size=(length, 3)).astype(np.float32)
@@ -49,7 +55,7 @@ def write_episode(path: Path, episode_id: int, length: int, terminated: bool, st
     if with_summary:
         writer.write("/sim/episode_summary", "dac_msgs/msg/EpisodeSummary", (length + 1) * 100_000_000,
                      summary_cdr(episode_id, length, terminated, target))
-    writer.close({"operator": "alice", "task": "KukaReach-v0"})
+    writer.close(RECORDER_METADATA if metadata is None else metadata)
     return obs, actions
 
 
@@ -57,7 +63,7 @@ def write_episode(path: Path, episode_id: int, length: int, terminated: bool, st
 def test_episode_round_trips_through_a_bag(tmp_path, storage):
     obs, actions = write_episode(tmp_path / "episode_000000", 0, 7, terminated=True, storage=storage)
     contents = read_bag(tmp_path / "episode_000000")
-    assert contents.metadata == {"operator": "alice", "task": "KukaReach-v0"}
+    assert contents.metadata == RECORDER_METADATA
     assert contents.topics["/sim/transition"] == ("dac_msgs/msg/Transition", 7)
     [episode] = contents.episodes
     assert episode.length == 7 and episode.success and episode.terminated and not episode.truncated
@@ -172,3 +178,13 @@ def test_unsafe_names_are_refused(name):
 
 def test_safe_names_pass():
     assert safe_name("alice_2026-12-13.v1") == "alice_2026-12-13.v1"
+
+
+def test_recorder_bags_of_another_observation_layout_are_refused_for_training(tmp_path):
+    write_episode(tmp_path / "old" / "episode_000000", 0, 5, terminated=True,
+                  metadata={"operator": "alice", "task": "KukaReach-v0"})          # before layouts had versions
+    with pytest.raises(BagError, match="observation layout 1.*re-record"):
+        load_demonstrations(tmp_path / "old", "KukaReach-v0")
+    assert len(read_bag(tmp_path / "old" / "episode_000000").episodes) == 1       # still readable for inspection
+    write_episode(tmp_path / "plain" / "episode_000000", 0, 5, terminated=True, metadata={})  # not a recorder bag
+    assert len(load_demonstrations(tmp_path / "plain", "KukaReach-v0")) == 1

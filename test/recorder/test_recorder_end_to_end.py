@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dac_kuka_sim.layout import LAYOUT_VERSION
+
 from dac_ros.bags import find_bags, read_bag
 
 pytestmark = pytest.mark.ros
@@ -65,6 +67,7 @@ def test_three_episodes_recorded_and_equal_to_what_the_simulator_published(node_
     assert sum(e.success for e in episodes) >= 2, [(e.length, e.success) for e in episodes]
     for episode in episodes:
         assert episode.metadata["operator"] == "synthetic"
+        assert episode.metadata["observation_layout"] == str(LAYOUT_VERSION)
         assert episode.metadata["length"] == str(episode.length)
         for step in range(episode.length):
             msg = published[(episode.episode_id, step)]

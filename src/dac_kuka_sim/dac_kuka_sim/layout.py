@@ -65,6 +65,10 @@ from functools import lru_cache
 
 import numpy as np
 
+#: Version of this layout, stored in every recorded bag (``observation_layout``): 2 = state
+#: positions in metres, goal offsets in 10 cm units; 1 (bags without the key) = every position
+#: in 10 cm units. Observations of different versions have the same size but mean different things.
+LAYOUT_VERSION = 2
 #: Metres per observation unit of the state's position entries (``block_i_pos``, ``ee_pos``).
 STATE_POSITION_SCALE = 1.0
 #: Metres per observation unit of the goal offsets (``target_pos``, ``push_pos``, ``next_to_pos``).

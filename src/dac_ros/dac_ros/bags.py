@@ -326,6 +326,20 @@ def read_episodes(paths: Iterable[Path | str], task: str | None = None,
     return episodes
 
 
+def _check_layout(episode: RecordedEpisode) -> None:
+    """Refuse a demo_recorder bag whose observations follow another version of the simulator's layout.
+
+    Bags without the recorder's metadata (``ros2 bag record``) are taken as they are."""
+    if "operator" not in episode.metadata:
+        return
+    from dac_kuka_sim.layout import LAYOUT_VERSION
+
+    version = int(episode.metadata.get("observation_layout", 1))
+    if version != LAYOUT_VERSION:
+        raise BagError(f"{episode.bag}: recorded with observation layout {version}, this dac_kuka_sim uses layout "
+                       f"{LAYOUT_VERSION} (same size, different units: see dac_kuka_sim/layout.py); re-record it")
+
+
 def load_demonstrations(paths: Sequence[Path | str] | Path | str, task: str,
                         only_successful: bool = True) -> list:
     """Demonstrations from bags as the DAC core's expert episodes.
@@ -343,13 +357,16 @@ def load_demonstrations(paths: Sequence[Path | str] | Path | str, task: str,
     Returns:
         A list of ``dac_ros.core.episodes.Episode``, in bag order.
     Raises:
-        BagError: a path holds no bag, a bag cannot be read, or no episode matched.
+        BagError: a path holds no bag, a bag cannot be read, no episode matched, or a
+            demo_recorder bag was recorded with another observation layout version.
     """
     from dac_ros.core.episodes import Episode
 
     if isinstance(paths, (str, Path)):
         paths = [paths]
     recorded = read_episodes(paths, task=task, only_successful=only_successful)
+    for r in recorded:
+        _check_layout(r)
     if not recorded:
         what = "successful " if only_successful else ""
         raise BagError(f"no complete {what}{task} episodes in {', '.join(map(str, paths))}")

@@ -36,6 +36,8 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 
+from dac_kuka_sim.layout import LAYOUT_VERSION
+
 from dac_ros.bags import EpisodeBagWriter, next_episode_index, safe_name
 from dac_ros.node_runner import run_node
 from dac_ros.ros_params import Param, declare_all
@@ -275,6 +277,7 @@ class DemoRecorder(Node):
         rejected = {r.name.lower(): self.mapper.rejected[r] - self.rejected_at_start[r] for r in self.mapper.rejected}
         metadata = {
             "task": self.p["task"], "operator": self.p["operator"], "episode_id": self.episode_id,
+            "observation_layout": LAYOUT_VERSION,
             "target": ending.get("target", self.episode_target), "success": ending.get("success", False),
             "length": ending.get("length", self.episode_length),
             "ended_by": ended_by or ending.get("ended_by", "unknown"),
