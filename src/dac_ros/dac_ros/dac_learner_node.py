@@ -17,11 +17,15 @@ and for the whole learner:
 
 mode ``train``: the logic of dac_ros.learner.OnlineLearner (the in-process
 trainer's schedule, seeds and evaluation, over N simulators in lockstep mode),
-gradient updates run between callbacks in chunks of ``updates_per_tick``;
-the run directory is the in-process trainer's (config.json, metrics.jsonl,
-checkpoints/latest.pt written atomically, curve.png) and a restart with the same
-``run_dir`` resumes from its latest checkpoint. The node exits 0 at the step budget.
-mode ``deploy``: loads ``checkpoint`` and drives the simulators with the
+gradient updates run between callbacks in chunks of ``updates_per_tick`` (in
+the paper's order whatever the chunks: with ``max_update_lag`` 0 the node learns
+exactly what the in-process trainer learns); the agent's settings are the
+``agent.*`` parameters; the run directory is the in-process trainer's
+(config.json, metrics.jsonl, checkpoints/latest.pt written atomically,
+checkpoints/best.pt at the best evaluation, curve.png) and a restart with the
+same ``run_dir`` resumes from its latest checkpoint. The node exits 0 at the
+step budget.
+mode ``deploy``: loads ``checkpoint`` (default: best.pt, else latest.pt) and drives the simulators with the
 deterministic policy; zero displacement when paused or when no fresh
 observation arrived within ``command_timeout``.
 """
