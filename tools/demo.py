@@ -120,11 +120,11 @@ def train(procs: Processes, args: argparse.Namespace, session: Path, run_dir: Pa
                           f"run_dir:={run_dir}", f"eval_episodes:={args.eval_episodes}",
                           f"eval_every:={args.eval_every}", f"dense_eval_every:={args.eval_every}",
                           f"dense_eval_until:={args.steps}", f"checkpoint_every:={args.eval_every}")
-    metrics = run_dir / "metrics.jsonl"
+    run = Run(run_dir)
     seen = 0
 
     def show_new_evaluations() -> int:
-        evals = Run(run_dir).evaluations() if metrics.exists() else []
+        evals = run.evaluations()
         for r in evals[seen:]:
             say(f"train: {r['env_steps']:>6} env steps  evaluation success {r['success_rate']:.2f} "
                 f"({args.eval_episodes} episodes, mean length {r['mean_length']:.1f})")
@@ -140,33 +140,35 @@ def train(procs: Processes, args: argparse.Namespace, session: Path, run_dir: Pa
     procs.stop_all()
 
 
-def held_out_evaluation(checkpoint: Path, task: str, episodes: int, seed: int) -> dict:
-    """Success of the checkpoint's noise-free policy on ``episodes`` layouts never used in training
-    or in the learner's evaluations (those chose the checkpoint, so they would flatter it)."""
-    import gymnasium as gym
+def load_agent(checkpoint: Path):
     import torch
 
-    import dac_kuka_sim  # noqa: F401  (registers the tasks)
     from dac_ros.core.agent import DACAgent
+
+    return DACAgent.from_state_dict(torch.load(checkpoint, weights_only=True))
+
+
+def held_out_evaluation(agent, task: str, episodes: int, seed: int) -> dict:
+    """Success of ``agent``'s noise-free policy on ``episodes`` layouts never used in training
+    or in the learner's evaluations (those chose the checkpoint, so they would flatter it)."""
+    import gymnasium as gym
+
+    import dac_kuka_sim  # noqa: F401  (registers the tasks)
     from dac_ros.core.evaluation import evaluate
 
-    agent = DACAgent.from_state_dict(torch.load(checkpoint, weights_only=True))
     env = gym.make(f"dac_kuka_sim/{task}")
     result = evaluate(env, lambda obs: agent.act(obs, explore=False), episodes, seed)
     env.close()
     return {"episodes": episodes, **result.as_dict()}
 
 
-def rollout_gif(checkpoint: Path, task: str, path: Path, episodes: int, seed: int) -> dict:
-    """Render ``episodes`` noise-free episodes of the checkpoint's policy into one GIF."""
+def rollout_gif(agent, task: str, path: Path, episodes: int, seed: int) -> dict:
+    """Render ``episodes`` noise-free episodes of ``agent``'s policy into one GIF."""
     import gymnasium as gym
-    import torch
     from PIL import Image
 
     import dac_kuka_sim  # noqa: F401  (registers the tasks)
-    from dac_ros.core.agent import DACAgent
 
-    agent = DACAgent.from_state_dict(torch.load(checkpoint, weights_only=True))
     env = gym.make(f"dac_kuka_sim/{task}", render_mode="rgb_array")
     frames, successes = [], 0
     for i in range(episodes):
@@ -225,10 +227,11 @@ def main() -> int:
         times["train"] = time.monotonic() - start - times["record"]
         checkpoint = run_dir / "checkpoints" / "best.pt"
         say(f"evaluating the best evaluation's checkpoint on {args.test_episodes} held-out layouts")
-        test = held_out_evaluation(checkpoint, args.task, args.test_episodes, seed=3_000_000 + 1000 * args.seed)
+        agent = load_agent(checkpoint)
+        test = held_out_evaluation(agent, args.task, args.test_episodes, seed=3_000_000 + 1000 * args.seed)
         say("rendering a rollout of it")
         gif = out / "rollout.gif"
-        shown = rollout_gif(checkpoint, args.task, gif, args.gif_episodes, seed=2_000_000 + args.seed)
+        shown = rollout_gif(agent, args.task, gif, args.gif_episodes, seed=2_000_000 + args.seed)
         times["report"] = time.monotonic() - start - times["record"] - times["train"]
     except KeyboardInterrupt:
         say("interrupted: stopping every process")

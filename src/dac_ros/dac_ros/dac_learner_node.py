@@ -125,7 +125,6 @@ class DacLearner(Node):
 
         from dac_ros.core.agent import DACAgent
         from dac_ros.core.config import variant
-        from dac_ros.core.episodes import Episode
         from dac_ros.core.training import LoopConfig
         from dac_ros.run_dir import Run
 
@@ -144,7 +143,7 @@ class DacLearner(Node):
             agent.end_episode()  # the episode in progress at the checkpoint is not continued
             self.get_logger().info(f"resuming {latest} at {agent.env_steps} env steps (agent settings from it)")
         else:
-            demos = self._demonstrations(Episode)
+            demos = self._demonstrations()
             config = variant(p["algo"], dataclass_from_params(AGENT_DEFAULTS, "agent", p))
             agent = DACAgent(self.obs_dim, self.act_dim, config, demos, seed=p["seed"])
             lengths = [len(d) for d in demos]
@@ -159,14 +158,12 @@ class DacLearner(Node):
         self.next_checkpoint = (agent.env_steps // p["checkpoint_every"] + 1) * p["checkpoint_every"]
         return agent, run, learner
 
-    def _demonstrations(self, episode_type) -> list:
+    def _demonstrations(self) -> list:
         p = self.p
-        if p["scripted_demos"] > 0:
-            from dac_kuka_sim.experts import collect_demonstrations
+        if p["scripted_demos"] > 0:  # the same scripted demonstrations as dac_train's
+            from dac_ros.train_cli import load_demonstrations as scripted_or_file
 
-            return [episode_type.from_dict(d) for d in collect_demonstrations(p["task"], p["scripted_demos"],
-                                                                                 noise=p["scripted_demo_noise"],
-                                                                                 seed=p["seed"])]
+            return scripted_or_file(p["task"], "scripted", p["scripted_demos"], p["scripted_demo_noise"], p["seed"], {})
         paths = [d for d in p["demos"] if d]
         if not paths:
             raise ValueError("train mode needs demonstrations: set demos (bags) or scripted_demos")

@@ -24,6 +24,7 @@ class Run:
         self.checkpoints = path / "checkpoints"
         self.checkpoints.mkdir(parents=True, exist_ok=True)
         self.metrics = path / "metrics.jsonl"
+        self._best_success: float | None = None  # best evaluation so far; read from metrics once
 
     def log(self, kind: str, row: dict[str, Any]) -> None:
         with self.metrics.open("a") as f:
@@ -47,10 +48,12 @@ class Run:
     def record_evaluation(self, agent: Any, row: dict[str, Any]) -> bool:
         """Log an evaluation of ``agent``; if it beats every earlier one of this run (resumed ones
         included), save the agent as ``best.pt``. Returns whether it did."""
-        earlier = self.evaluations()
+        if self._best_success is None:
+            self._best_success = max((r["success_rate"] for r in self.evaluations()), default=-1.0)
         self.log("eval", row)
-        if earlier and row["success_rate"] <= max(r["success_rate"] for r in earlier):
+        if row["success_rate"] <= self._best_success:
             return False
+        self._best_success = row["success_rate"]
         path = self.save(agent, "best.pt", include_replay=False)
         self.log("best", {"env_steps": row.get("env_steps"), "success_rate": row["success_rate"], "path": str(path)})
         return True
