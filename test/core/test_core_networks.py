@@ -66,3 +66,31 @@ def test_closed_form_input_gradient_matches_autograd():
     double = torch.autograd.grad(losses.gradient_penalty(d, [x[-3:, :4], x[-3:, 4:]]), params)
     for a, b in zip(closed, double):
         torch.testing.assert_close(a, b)
+
+
+def test_hand_written_discriminator_step_gradients_equal_autograd():
+    """loss_gradients_ gives the autograd loss, penalty and parameter gradients, for any depth,
+    with and without the penalty, with expert weights."""
+    from dac_ros.core import losses
+    from dac_ros.core.networks import Discriminator
+
+    n = 6
+    for hidden in [(16, 8), (5,), (7, 6, 4)]:
+        d = Discriminator(4, 2, hidden, torch.Generator().manual_seed(1))
+        x = torch.randn(3 * n, 6, generator=torch.Generator().manual_seed(2))
+        w = torch.tensor([1.0, 0.5, 2.0, 1.0, 0.05, 1.0])
+        for lam in (10.0, 0.0):
+            d.zero_grad(set_to_none=True)
+            logits, grad = d.logits_with_input_grad(x, n)
+            gan = losses.discriminator_loss(logits[n:2 * n], logits[:n], w)
+            gp = losses.penalty_from_gradients(grad)
+            (gan + lam * gp).backward()
+            expected = [p.grad.clone() for p in d.parameters()]
+            d.zero_grad(set_to_none=True)
+            out = d.loss_gradients_(x, n, w, lam)
+            torch.testing.assert_close(out[0], gan.detach())
+            torch.testing.assert_close(out[1], gp.detach())
+            torch.testing.assert_close(out[2], logits[n:2 * n].mean().detach())
+            torch.testing.assert_close(out[3], logits[:n].mean().detach())
+            for p, e in zip(d.parameters(), expected):
+                torch.testing.assert_close(p.grad, e)

@@ -302,15 +302,23 @@ class DACAgent:
         policy = self.replay.sample(n)
         expert = self.expert.sample(n)
         alpha = torch.rand(n, generator=self.generator)
-        total, loss, gp, e, p = self._discriminator_losses(policy, expert, alpha)
-        self.discriminator_optimizer.zero_grad(set_to_none=True)
-        total.backward()
+        if isinstance(self.discriminator, Discriminator):   # gradients in closed form (same values)
+            mixed = losses.interpolate([expert.obs_act], [policy.obs_act], alpha)[0]
+            loss, gp, e, p = self.discriminator.loss_gradients_(
+                torch.cat([policy.obs_act, expert.obs_act, mixed]), n, expert.weights,
+                self.config.discriminator.gradient_penalty)
+        else:
+            total, loss, gp, e, p = self._discriminator_losses(policy, expert, alpha)
+            self.discriminator_optimizer.zero_grad(set_to_none=True)
+            total.backward()
         self.discriminator_optimizer.step()
         self.discriminator_steps += 1
         stats.add(disc_loss=loss, disc_gp=gp, expert_logit=e, policy_logit=p, logit_spread=e - p)
 
     def _discriminator_losses(self, policy: Batch, expert: Batch, alpha: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """``(total, GAN loss, penalty, mean expert logit, mean policy logit)`` of one step (scalars)."""
+        """``(total, GAN loss, penalty, mean expert logit, mean policy logit)`` of one step (scalars),
+        by autograd: the AIRL discriminator's path, and the reference the GAIL discriminator's
+        closed-form gradients (:meth:`Discriminator.loss_gradients_`) are tested against."""
         d, lam = self.discriminator, self.config.discriminator.gradient_penalty
         n = alpha.shape[0]
         gp = torch.zeros(())

@@ -10,6 +10,7 @@ import math
 from typing import Sequence
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 
@@ -150,6 +151,10 @@ def orthogonal_init_(module: nn.Module, generator: torch.Generator, gain: float 
     return module
 
 
+def _accumulate(grads: dict[nn.Parameter, torch.Tensor], param: nn.Parameter, grad: torch.Tensor) -> None:
+    grads[param] = grad if param not in grads else grads[param] + grad
+
+
 class Discriminator(nn.Module):
     """GAIL discriminator ``D(s, a) = sigmoid(logit)``; logit ``(B,)``, high means expert-like."""
 
@@ -185,6 +190,78 @@ class Discriminator(nn.Module):
         for layer, h in zip(reversed(linears[:-1]), reversed(hidden)):
             grad = (grad * (1.0 - h * h)) @ layer.weight
         return logits, grad
+
+    @torch.no_grad()
+    def loss_gradients_(self, x: torch.Tensor, n: int, expert_weights: torch.Tensor,
+                        penalty: float) -> tuple[torch.Tensor, ...]:
+        """One training step's loss and parameter gradients, written out by hand (no autograd).
+
+        ``x (3n, in)`` stacks ``n`` policy rows, ``n`` expert rows and the ``n`` interpolates
+        the gradient penalty is taken at; ``expert_weights (n,)``. The loss is
+        :func:`dac_ros.core.losses.discriminator_loss` plus ``penalty`` times
+        :func:`dac_ros.core.losses.penalty_from_gradients` of the interpolates' input
+        gradients, exactly as the autograd path computes it (tested); its gradient is
+        stored in every parameter's ``.grad``. The GAN part is ordinary backpropagation; the
+        penalty's part runs back through the chain rule of :meth:`logits_with_input_grad`
+        and joins the backward pass at each hidden layer. About half the time of autograd
+        on these small networks, whose step is dominated by per-operation overhead.
+
+        Returns:
+            ``(GAN loss, penalty, mean expert logit, mean policy logit)``, scalars.
+        """
+        linears = [m for m in self.mlp.net if isinstance(m, nn.Linear)]
+        hiddens, out = linears[:-1], linears[-1]
+        acts = [x]                                    # h_0 = x, h_k = tanh(z_k)
+        for layer in hiddens:
+            acts.append(torch.tanh(torch.addmm(layer.bias, acts[-1], layer.weight.t())))
+        logits = torch.addmm(out.bias, acts[-1], out.weight.t()).squeeze(-1)
+        policy_l, expert_l = logits[:n], logits[n:2 * n]
+        gan = F.softplus(-expert_l).mul(expert_weights).mean() + F.softplus(policy_l).mean()
+        slopes = [1.0 - h[2 * n:] * h[2 * n:] for h in acts[1:]]   # tanh' at the interpolates, per layer
+
+        # Input gradient of the interpolates: c_K = w_out, u_k = c_k * s_k, c_{k-1} = u_k W_k.
+        chain_c = [out.weight.expand(n, -1)]
+        chain_u: list[torch.Tensor] = []
+        for layer, s in zip(reversed(hiddens), reversed(slopes)):
+            chain_u.append(chain_c[-1] * s)
+            chain_c.append(chain_u[-1] @ layer.weight)
+        chain_u.reverse()                             # chain_u[k-1] = u_k
+        chain_c.reverse()                             # chain_c[k] = c_k, chain_c[0] = d logit / d x
+        g = chain_c[0]
+        norm = g.pow(2).sum(dim=1).add(1e-12).sqrt()
+        gp = (norm - 1.0).pow(2).mean()
+
+        grads: dict[nn.Parameter, torch.Tensor] = {}
+        # Backward of the penalty through the chain, k = 1 .. K: what it adds to each d loss / d h_k.
+        extra_h: list[torch.Tensor | None] = [None] * len(acts)
+        if penalty > 0:
+            c_bar = g * ((2.0 * penalty / n) * (norm - 1.0) / norm).unsqueeze(1)   # d loss / d c_0
+            for k, layer in enumerate(hiddens, start=1):
+                grads[layer.weight] = chain_u[k - 1].t() @ c_bar
+                u_bar = c_bar @ layer.weight.t()
+                c_bar = u_bar * slopes[k - 1]
+                extra_h[k] = -2.0 * acts[k][2 * n:] * (u_bar * chain_c[k])
+            grads[out.weight] = c_bar.sum(dim=0, keepdim=True)
+
+        # Ordinary backward over all rows; the interpolates have no GAN term.
+        delta = torch.zeros_like(logits)
+        delta[:n] = torch.sigmoid(policy_l) / n
+        delta[n:2 * n] = -torch.sigmoid(-expert_l) * expert_weights / n
+        _accumulate(grads, out.weight, delta.unsqueeze(0) @ acts[-1])
+        _accumulate(grads, out.bias, delta.sum().reshape(1))
+        h_bar = delta.unsqueeze(1) * out.weight
+        for k in range(len(hiddens), 0, -1):
+            if extra_h[k] is not None:
+                h_bar[2 * n:] += extra_h[k]
+            z_bar = h_bar * (1.0 - acts[k] * acts[k])
+            layer = hiddens[k - 1]
+            _accumulate(grads, layer.weight, z_bar.t() @ acts[k - 1])
+            _accumulate(grads, layer.bias, z_bar.sum(dim=0))
+            if k > 1:
+                h_bar = z_bar @ layer.weight
+        for param, grad in grads.items():
+            param.grad = grad
+        return gan, gp, expert_l.mean(), policy_l.mean()
 
 
 class AIRLDiscriminator(nn.Module):
