@@ -15,6 +15,7 @@ Kuka setting). Curves: mean and half a standard deviation over seeds.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -24,9 +25,9 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report import markdown_table, write_section  # noqa: E402
+from report import RESULTS, markdown_table, write_section  # noqa: E402
 
-from dac_ros.core import AgentConfig, BCAgent, DACAgent, DiscriminatorConfig, variant  # noqa: E402
+from dac_ros.core import AgentConfig, BCAgent, DACAgent, DiscriminatorConfig, TD3Config, variant  # noqa: E402
 from dac_ros.core.training import LoopConfig, TrainingLoop, first_step_reaching, train_bc  # noqa: E402
 from dac_ros.plotting import plot_seed_curves  # noqa: E402
 from dac_ros.train_cli import load_demonstrations, make_env  # noqa: E402
@@ -43,7 +44,13 @@ def run(name: str, task: str, seed: int, demos: list, cfg: LoopConfig, base: Age
         return {"evals": train_bc(agent, eval_env, cfg), "x_key": "bc_steps"}
     agent = DACAgent(obs_dim, act_dim, variant(name, base), demos, seed=seed)
     episodes: list[dict[str, Any]] = []
-    evals = TrainingLoop(agent, env, eval_env, cfg, on_episode=episodes.append).run()
+    def progress(row: dict[str, Any]) -> None:
+        recent = [e for e in episodes[-20:] if "q" in e]
+        q = f", mean Q {np.mean([e['q'] for e in recent]):.1f}" if recent else ""
+        print(f"  {name} seed {seed}: {row['env_steps']} env steps, evaluation success {row['success_rate']:.2f}{q}",
+              flush=True)
+
+    evals = TrainingLoop(agent, env, eval_env, cfg, on_episode=episodes.append, on_eval=progress).run()
     tail = [e for e in episodes if "critic_loss" in e][-20:]
     scale = {k: float(np.mean([e[k] for e in tail])) for k in SCALE_KEYS if tail and all(k in e for e in tail)}
     return {"evals": evals, "x_key": "env_steps", "scale": scale,
@@ -51,42 +58,9 @@ def run(name: str, task: str, seed: int, demos: list, cfg: LoopConfig, base: Age
             "spread_curve": [(e["env_steps"], e["logit_spread"]) for e in episodes if "logit_spread" in e][::5]}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--task", default="KukaReach-v0")
-    parser.add_argument("--demos", type=int, default=20)
-    parser.add_argument("--demo-noise", type=float, default=0.1)
-    parser.add_argument("--variants", nargs="+", default=["dac", "gail", "logd", "bc"])
-    parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1")
-    parser.add_argument("--steps", type=int, default=5000)
-    parser.add_argument("--eval-every", type=int, default=1000)
-    parser.add_argument("--dense-eval-every", type=int, default=250)
-    parser.add_argument("--dense-eval-until", type=int, default=5000)
-    parser.add_argument("--eval-episodes", type=int, default=50)
-    parser.add_argument("--normalize-obs", action="store_true")
-    parser.add_argument("--disc-lr", type=float, default=1e-3)
-    parser.add_argument("--name", default=None, help="report section name (default: dac_<task>)")
-    args = parser.parse_args()
-    torch.set_num_threads(1)
-
-    base = AgentConfig(subsampling=1, normalize_observations=args.normalize_obs,
-                       discriminator=DiscriminatorConfig(lr=args.disc_lr))
-    cfg = LoopConfig(total_steps=args.steps, eval_every=args.eval_every, dense_eval_every=args.dense_eval_every,
-                     dense_eval_until=args.dense_eval_until, eval_episodes=args.eval_episodes)
-    results: dict[str, list[dict[str, Any]]] = {v: [] for v in args.variants}
-    for seed in range(args.first_seed, args.first_seed + args.seeds):
-        demos = load_demonstrations(args.task, "scripted", args.demos, args.demo_noise, seed, {})
-        for name in args.variants:
-            start = time.perf_counter()
-            out = run(name, args.task, seed, demos, cfg.__class__(**{**cfg.__dict__, "train_seed": seed * 100_003}),
-                      base)
-            out["seconds"] = time.perf_counter() - start
-            results[name].append(out)
-            last = out["evals"][-1]["success_rate"]
-            print(f"{name} seed {seed}: final success {last:.2f}, to 90%: "
-                  f"{first_step_reaching(out['evals'], 'success_rate', 0.9)}, {out['seconds']:.0f} s", flush=True)
-
+def render(args: argparse.Namespace, results: dict[str, list[dict[str, Any]]], command: str) -> str:
+    # command: Markdown saying how the results were made
+    """The report section (table, curves) of ``results`` (variant -> one dict per seed)."""
     slug = args.name or f"dac_{args.task.lower().replace('-', '_')}"
     plots = Path(__file__).resolve().parent / "plots"
     plot = plots / f"{slug}.png"
@@ -109,23 +83,108 @@ def main() -> None:
             vals = [s[key] for s in scale if key in s]
             return ", ".join(f"{v:.2f}" for v in vals) if vals else "-"
 
-        rows.append([name, ", ".join("never" if r is None else str(r) for r in reach),
+        rows.append([name, ", ".join(str(o.get("seed", "?")) for o in rs),
+                     ", ".join("never" if r is None else str(r) for r in reach),
                      ", ".join(f"{f:.2f}" for f in finals), ", ".join(f"{p:.2f}" for p in peaks),
                      fmt("logit_spread"), fmt("absorbing_reward"), fmt("q"),
                      f"{np.median([o['seconds'] for o in rs]):.0f}"])
-    body = (f"Command: `python benchmarks/bench_dac_kuka.py --task {args.task} --demos {args.demos} --steps {args.steps} "
-            f"--seeds {args.seeds}" + (f" --first-seed {args.first_seed}" if args.first_seed else "")
-            + f" --variants {' '.join(args.variants)}"
-            + (" --normalize-obs" if args.normalize_obs else "") + (f" --disc-lr {args.disc_lr}" if args.disc_lr != 1e-3 else "")
-            + f"`. {args.demos} scripted demonstrations per seed (noise {args.demo_noise}, not subsampled), paper "
-            f"settings otherwise (with the authors' 1000-update actor warm-up); evaluation: {args.eval_episodes} noise-free episodes on fixed varied seeds, every "
-            f"{args.dense_eval_every} steps until {args.dense_eval_until}, then every {args.eval_every}.\n\n"
-            + markdown_table(["variant", "env steps to 90 % (per seed)", "final success", "peak success",
+    body = (f"{command}. {args.demos} scripted demonstrations per seed (noise {args.demo_noise}, "
+            f"not subsampled), paper settings otherwise (with the authors' 1000-update actor warm-up"
+            + ("; critics with layer normalisation" if getattr(args, "critic_layer_norm", False) else "")
+            + "); evaluation: "
+            f"{args.eval_episodes} noise-free episodes on fixed varied seeds, "
+            + (f"every {args.dense_eval_every} steps until {args.dense_eval_until}, then " if args.dense_eval_until > 0
+               else "") + f"every {args.eval_every} steps.\n\n"
+            + markdown_table(["variant", "seeds", "env steps to 90 % (per seed)", "final success", "peak success",
                               "logit spread E-P (last 20 episodes)", "r(s_a)", "mean Q", "wall s/run"], rows)
             + f"\n\n![success curves](plots/{plot.name})")
-    raw = {n: [{k: v for k, v in o.items()} for o in rs] for n, rs in results.items()}
-    write_section(slug, f"DAC and variants on {args.task}", body, {"args": vars(args), "results": raw})
-    print(body)
+    raw = {"args": vars(args), "results": results}
+    write_section(slug, f"DAC and variants on {args.task}", body, raw)
+    return body
+
+
+def _command_of(stored: dict[str, Any]) -> str:
+    """The command line of a stored run (rebuilt from its arguments when it was not stored)."""
+    if "command" in stored:
+        return stored["command"]
+    flags = [f"--{k.replace('_', '-')} {' '.join(map(str, v)) if isinstance(v, list) else v}"
+             for k, v in stored.items() if v is not None and v is not False and k not in ("combine", "command")]
+    return " ".join(["python benchmarks/bench_dac_kuka.py", *(f.removesuffix(" True") for f in flags)])
+
+
+def combine(names: list[str], out_name: str) -> str:
+    """Merge the results of sections ``names`` (runs of the same task and settings, e.g. one
+    process per seed) into one section ``out_name``."""
+    merged: dict[str, list[dict[str, Any]]] = {}
+    args = None
+    for name in names:
+        data = json.loads((RESULTS / f"{name}.json").read_text())
+        stored = argparse.Namespace(**data["args"])
+        if args is None:
+            args = stored
+        elif (stored.task, stored.demos, stored.steps) != (args.task, args.demos, args.steps):
+            raise SystemExit(f"{name}: another task, demonstration count or budget than {names[0]}")
+        for variant_name, runs in data["results"].items():
+            for i, run_ in enumerate(runs):
+                run_.setdefault("seed", stored.first_seed + i)
+            merged.setdefault(variant_name, []).extend(runs)
+    assert args is not None
+    args.name = out_name
+    runs = "; ".join(f"`{_command_of(json.loads((RESULTS / f'{n}.json').read_text())['args'])}`" for n in names)
+    return render(args, merged, f"Runs (one process each): {runs}; merged by `python benchmarks/bench_dac_kuka.py "
+                                f"--combine {' '.join(names)} --name {out_name}`")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--task", default="KukaReach-v0")
+    parser.add_argument("--demos", type=int, default=20)
+    parser.add_argument("--demo-noise", type=float, default=0.1)
+    parser.add_argument("--variants", nargs="+", default=["dac", "gail", "logd", "bc"])
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1")
+    parser.add_argument("--steps", type=int, default=5000)
+    parser.add_argument("--eval-every", type=int, default=1000)
+    parser.add_argument("--dense-eval-every", type=int, default=250)
+    parser.add_argument("--dense-eval-until", type=int, default=5000)
+    parser.add_argument("--eval-episodes", type=int, default=50)
+    parser.add_argument("--normalize-obs", action="store_true")
+    parser.add_argument("--disc-lr", type=float, default=1e-3)
+    parser.add_argument("--critic-layer-norm", action="store_true", help="agent.td3.critic_layer_norm")
+    parser.add_argument("--name", default=None, help="report section name (default: dac_<task>)")
+    parser.add_argument("--combine", nargs="+", metavar="SECTION", default=None,
+                        help="measure nothing: merge the stored results of these sections (e.g. one run per "
+                             "seed, run in parallel) into the section --name")
+    args = parser.parse_args()
+    if args.combine:
+        if not args.name:
+            parser.error("--combine needs --name")
+        print(combine(args.combine, args.name))
+        return
+    torch.set_num_threads(1)
+
+    base = AgentConfig(subsampling=1, normalize_observations=args.normalize_obs,
+                       discriminator=DiscriminatorConfig(lr=args.disc_lr),
+                       td3=TD3Config(critic_layer_norm=args.critic_layer_norm))
+    cfg = LoopConfig(total_steps=args.steps, eval_every=args.eval_every, dense_eval_every=args.dense_eval_every,
+                     dense_eval_until=args.dense_eval_until, eval_episodes=args.eval_episodes)
+    results: dict[str, list[dict[str, Any]]] = {v: [] for v in args.variants}
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
+        demos = load_demonstrations(args.task, "scripted", args.demos, args.demo_noise, seed, {})
+        for name in args.variants:
+            start = time.perf_counter()
+            out = run(name, args.task, seed, demos, cfg.__class__(**{**cfg.__dict__, "train_seed": seed * 100_003}),
+                      base)
+            out["seconds"] = time.perf_counter() - start
+            out["seed"] = seed
+            results[name].append(out)
+            last = out["evals"][-1]["success_rate"]
+            print(f"{name} seed {seed}: final success {last:.2f}, to 90%: "
+                  f"{first_step_reaching(out['evals'], 'success_rate', 0.9)}, {out['seconds']:.0f} s", flush=True)
+
+    command = " ".join(["python benchmarks/bench_dac_kuka.py", *sys.argv[1:]])
+    args.command = command
+    print(render(args, results, f"Command: `{command}`"))
 
 
 if __name__ == "__main__":

@@ -5,12 +5,17 @@ from dac_ros.core.networks import AIRLDiscriminator, FixedDiscriminator, TwinCri
 
 
 def reference_member(critic: TwinCritic, k: int, x: torch.Tensor) -> torch.Tensor:
+    def act(h: torch.Tensor) -> torch.Tensor:
+        if critic.layer_norm:  # by hand: zero mean, unit (biased) variance over the units, eps 1e-5
+            h = (h - h.mean(-1, keepdim=True)) / torch.sqrt(h.var(-1, unbiased=False, keepdim=True) + 1e-5)
+        return torch.relu(h)
+
     h1 = critic.hidden[0]
-    h = torch.relu(x @ critic.w0[:, k * h1:(k + 1) * h1] + critic.b0[k * h1:(k + 1) * h1])
+    h = act(x @ critic.w0[:, k * h1:(k + 1) * h1] + critic.b0[k * h1:(k + 1) * h1])
     for i, (w, b) in enumerate(zip(critic.weights, critic.biases)):
         h = h @ w[k] + b[k]
         if i < len(critic.weights) - 1:
-            h = torch.relu(h)
+            h = act(h)
     return h.squeeze(-1)
 
 
@@ -23,6 +28,20 @@ def test_twin_critic_members_are_separate_mlps():
         torch.testing.assert_close(q[k], reference_member(critic, k, x))
     torch.testing.assert_close(critic.q1(x), q[0])
     assert not torch.allclose(q[0], q[1])  # independently initialised
+
+
+def test_layer_normalised_twin_critic_members_are_separate_normalised_mlps():
+    critic = TwinCritic(5, (7, 6), torch.Generator().manual_seed(0), layer_norm=True)
+    x = torch.randn(4, 5) * 10
+    q = critic(x)
+    for k in range(2):
+        torch.testing.assert_close(q[k], reference_member(critic, k, x))
+    torch.testing.assert_close(critic.q1(x), q[0])
+    plain = TwinCritic(5, (7, 6), torch.Generator().manual_seed(0))
+    assert not torch.allclose(plain(x), q)  # same weights, the normalisation changes the values
+    # bounded extrapolation: scaling the input far out barely moves a normalised critic
+    far = critic(x * 1000)
+    assert far.abs().max() < 10 * q.abs().max() + 10 and plain(x * 1000).abs().max() > 100 * plain(x).abs().max()
 
 
 def test_q1_with_detached_parameters_passes_gradient_to_the_input_only():

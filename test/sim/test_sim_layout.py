@@ -11,7 +11,7 @@ import yaml
 
 from dac_kuka_sim.config import SimConfig
 from dac_kuka_sim.env import KukaBlockEnv
-from dac_kuka_sim.layout import GOAL_POSITION_SCALE, NUM_BLOCKS, STATE_POSITION_SCALE, observation_layout
+from dac_kuka_sim.layout import GOAL_POSITION_SCALE, NUM_BLOCKS, STATE_POSITION_SCALE, approach_point, observation_layout
 
 PACKAGE = Path(__file__).resolve().parents[2] / "src" / "dac_kuka_sim"
 README = (PACKAGE / "README.md").read_text()
@@ -30,7 +30,7 @@ def test_readme_table_is_the_layout(task):
 
 
 @pytest.mark.parametrize("task,dim,encoding", [("KukaReach-v0", 42, ["target", "target_pos"]),
-                                               ("KukaPushNext-v0", 48, ["push", "next_to", "push_pos", "next_to_pos"])])
+                                               ("KukaPushNext-v0", 51, ["push", "next_to", "push_pos", "next_to_pos", "approach_pos"])])
 def test_fields_are_contiguous_and_complete(task, dim, encoding):
     layout = observation_layout(task)
     assert layout.dim == dim
@@ -70,9 +70,24 @@ def test_observation_matches_simulator_state(task):
                 assert parts["next_to"].sum() == 1 and np.argmax(parts["next_to"]) == partner != 2
                 np.testing.assert_allclose(parts["next_to_pos"] * GOAL_POSITION_SCALE, blocks[partner] - blocks[2],
                                            atol=1e-6)
+                np.testing.assert_allclose(parts["approach_pos"] * GOAL_POSITION_SCALE,
+                                           approach_point(blocks[2], blocks[partner]) - tool, atol=1e-6)
             obs, *_ = env.step(np.array([0.5, -1.0, -1.0]))
     finally:
         env.close()
+
+
+def test_approach_point_by_hand():
+    """9 cm behind the block on the line from its partner, 1 cm below the block's centre."""
+    np.testing.assert_allclose(approach_point([0.5, 0.0, 0.025], [0.5, 0.2, 0.025]), [0.5, -0.09, 0.015])
+    np.testing.assert_allclose(approach_point([0.6, 0.1, 0.025], [0.3, -0.3, 0.025]),
+                               [0.6 + 0.09 * 0.6, 0.1 + 0.09 * 0.8, 0.015])
+    obs = observation_layout("KukaPushNext-v0").encode(
+        np.array([0.6, 0.0, 0.2]), np.array([-1.0, 0, 0, 0, 1, 0]),
+        np.array([[0.5, 0.0, 0.025], [0.5, 0.2, 0.025], [0.7, 0.2, 0.025]]), np.tile([1.0, 0, 0, 0, 1, 0], (3, 1)),
+        np.array([0.585, 0.0, 0.16]), np.array([1, 0, 0, 0, 1, 0], np.float32))
+    np.testing.assert_allclose(observation_layout("KukaPushNext-v0").get(obs, "approach_pos"), [-1.0, -0.9, -1.85],
+                               atol=1e-5)
 
 
 def test_block_yaw_is_readable_from_rot():

@@ -24,8 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .layout import PUSH_NEXT, REACH, observation_layout
-from .tasks import PUSH_APPROACH_DISTANCE
+from .layout import PUSH_APPROACH_DISTANCE, PUSH_HEIGHT, PUSH_NEXT, REACH, observation_layout
 
 #: Reach: the expert aims this far above the target block's centre (inside the 5 cm success distance).
 REACH_HOVER = 0.035
@@ -33,9 +32,6 @@ REACH_HOVER = 0.035
 REACH_SPEED = 0.02
 #: PushNext: tool height above the block centres while travelling.
 SAFE_HEIGHT = 0.075
-#: PushNext: tool height relative to the block centre while pushing (below the centre: the tool
-#: point is the bottom of the flange).
-PUSH_HEIGHT = -0.01
 #: PushNext: speed of the push, metres per control step.
 PUSH_SPEED = 0.02
 

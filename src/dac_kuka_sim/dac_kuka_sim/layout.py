@@ -13,11 +13,14 @@ field              size  content
 ``ee_rot``         6     the tool's orientation, as for the blocks (held pointing down)
 task encoding      3/6   Reach: ``target`` one-hot; PushNext: ``push`` one-hot then
                          ``next_to`` one-hot
-goal offsets       3/6   Reach: ``target_pos``, the target block's centre minus the
+goal offsets       3/9   Reach: ``target_pos``, the target block's centre minus the
                          tool point; PushNext: ``push_pos``, the block to push minus
-                         the tool point, then ``next_to_pos``, its partner minus the
-                         block to push; all divided by :data:`GOAL_POSITION_SCALE`
-                         (0.1 m): unit = 10 cm
+                         the tool point, ``next_to_pos``, its partner minus the
+                         block to push, then ``approach_pos``, the spot the push
+                         starts from (:data:`PUSH_APPROACH_DISTANCE` behind the block
+                         on the line from its partner, :data:`PUSH_HEIGHT` relative to
+                         its centre) minus the tool point; all divided by
+                         :data:`GOAL_POSITION_SCALE` (0.1 m): unit = 10 cm
 =================  ====  ==============================================================
 
 for blocks ``i = 0, 1, 2`` (red, green, blue). Why this form:
@@ -41,6 +44,10 @@ for blocks ``i = 0, 1, 2`` (red, green, blue). Why this form:
   peaked at 83% success in 4k steps (100% by 3k with metres) and DAC did not
   learn Kuka-Reach at all (90% within 3-4k steps with metres); see the
   benchmark report.
+* PushNext's ``approach_pos`` is the same kind of readout for its first stage:
+  where to push from is a nonlinear function of two offsets (the block's offset
+  minus 9 cm along the unit vector to its partner), which the policy would
+  otherwise have to learn before it can learn to push.
 * Orientations use the continuous 6-number form (two rotation-matrix columns):
   no quaternion sign flip, no angle wrap-around, entries in [-1, 1].
 * The tool's own position (relative to the workspace box centre) tells the
@@ -65,18 +72,25 @@ from functools import lru_cache
 
 import numpy as np
 
-#: Version of this layout, stored in every recorded bag (``observation_layout``): 2 = state
-#: positions in metres, goal offsets in 10 cm units; 1 (bags without the key) = every position
-#: in 10 cm units. Observations of different versions have the same size but mean different things.
-LAYOUT_VERSION = 2
+#: Version of this layout, stored in every recorded bag (``observation_layout``): 3 = PushNext
+#: gains ``approach_pos`` (51 entries; Reach unchanged); 2 = state positions in metres, goal
+#: offsets in 10 cm units; 1 (bags without the key) = every position in 10 cm units.
+#: Observations of different versions differ in size or in meaning.
+LAYOUT_VERSION = 3
 #: Metres per observation unit of the state's position entries (``block_i_pos``, ``ee_pos``).
 STATE_POSITION_SCALE = 1.0
-#: Metres per observation unit of the goal offsets (``target_pos``, ``push_pos``, ``next_to_pos``).
+#: Metres per observation unit of the goal offsets (``target_pos``, ``push_pos``, ``next_to_pos``,
+#: ``approach_pos``).
 GOAL_POSITION_SCALE = 0.1
 #: Number of blocks in the scene.
 NUM_BLOCKS = 3
 #: Block colours, in block index order (the one-hot index of a block).
 BLOCK_COLOURS = ("red", "green", "blue")
+#: PushNext: distance behind the block's centre, along the push, where the tool point starts pushing.
+PUSH_APPROACH_DISTANCE = 0.09
+#: PushNext: height of the tool point relative to the pushed block's centre while pushing (the tool
+#: point is the bottom of the flange, so just below the centre).
+PUSH_HEIGHT = -0.01
 #: Bound on every position entry, metres (2 m); observations are clipped to it.
 POSITION_BOUND_M = 2.0
 
@@ -178,8 +192,9 @@ class ObservationLayout:
         if self.task == REACH:
             goal = [rel_m[chosen[0]] / GOAL_POSITION_SCALE]
         else:
-            goal = [rel_m[chosen[0]] / GOAL_POSITION_SCALE,
-                    (block_pos[chosen[1]] - block_pos[chosen[0]]) / GOAL_POSITION_SCALE]
+            push, partner = block_pos[chosen[0]], block_pos[chosen[1]]
+            goal = [rel_m[chosen[0]] / GOAL_POSITION_SCALE, (partner - push) / GOAL_POSITION_SCALE,
+                    (approach_point(push, partner) - tool_pos) / GOAL_POSITION_SCALE]
         obs = np.concatenate([np.concatenate([rel, block_rot6], axis=1).ravel(), ee, tool_rot6, task_vector, *goal])
         return np.clip(obs.astype(np.float32), *self._bounds)
 
@@ -197,8 +212,21 @@ GOAL_FIELDS = {
     REACH: [("target_pos", "world axes, from the tool point", "target block centre minus tool point")],
     PUSH_NEXT: [("push_pos", "world axes, from the tool point", "block-to-push centre minus tool point"),
                 ("next_to_pos", "world axes, from the block to push",
-                 "partner block centre minus block-to-push centre")],
+                 "partner block centre minus block-to-push centre"),
+                ("approach_pos", "world axes, from the tool point",
+                 "where the push starts (9 cm behind the block to push, on the line from its partner, "
+                 "1 cm below its centre) minus tool point")],
 }
+
+
+def approach_point(push: np.ndarray, partner: np.ndarray) -> np.ndarray:
+    """PushNext: where the tool point starts pushing ``push`` (3,) towards ``partner`` (3,), metres:
+    :data:`PUSH_APPROACH_DISTANCE` behind it on the horizontal line from ``partner``, at
+    :data:`PUSH_HEIGHT` relative to its centre."""
+    push, partner = np.asarray(push, np.float64), np.asarray(partner, np.float64)
+    line = partner[:2] - push[:2]
+    direction = line / max(float(np.linalg.norm(line)), 1e-9)
+    return np.array([*(push[:2] - PUSH_APPROACH_DISTANCE * direction), push[2] + PUSH_HEIGHT])
 
 
 def _build(task: str, task_fields: list[tuple[str, str]]) -> ObservationLayout:

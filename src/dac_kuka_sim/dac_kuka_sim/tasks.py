@@ -19,11 +19,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from .config import SimConfig
-from .layout import NUM_BLOCKS, PUSH_NEXT, REACH, observation_layout, one_hot
+from .layout import NUM_BLOCKS, PUSH_APPROACH_DISTANCE, PUSH_NEXT, REACH, observation_layout, one_hot
 from .scene import BLOCK_HALF_SIZE, TABLE_HALF_EXTENTS, TABLE_POSITION
 
-#: PushNext: distance behind the block's centre, along the push, where the tool point starts pushing.
-PUSH_APPROACH_DISTANCE = 0.09
 #: PushNext: the third block must be at least this far from the path the pushed block and the tool sweep.
 PATH_CLEARANCE = 0.09
 #: A block rests on the table while its centre is within this of BLOCK_HALF_SIZE above it.

@@ -337,7 +337,7 @@ def _check_layout(episode: RecordedEpisode) -> None:
     version = int(episode.metadata.get("observation_layout", 1))
     if version != LAYOUT_VERSION:
         raise BagError(f"{episode.bag}: recorded with observation layout {version}, this dac_kuka_sim uses layout "
-                       f"{LAYOUT_VERSION} (same size, different units: see dac_kuka_sim/layout.py); re-record it")
+                       f"{LAYOUT_VERSION} (observations of another size or meaning: see dac_kuka_sim/layout.py); re-record it")
 
 
 def load_demonstrations(paths: Sequence[Path | str] | Path | str, task: str,

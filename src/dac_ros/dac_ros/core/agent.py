@@ -80,7 +80,7 @@ class DACAgent:
 
         self.actor = Actor(wrapped, act_dim, td3.actor_hidden, self.generator, td3.orthogonal_init)
         self.critic = TwinCritic(wrapped + act_dim, td3.critic_hidden, self.generator,
-                                 orthogonal=td3.orthogonal_init)
+                                 orthogonal=td3.orthogonal_init, layer_norm=td3.critic_layer_norm)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_optimizer = _adam(list(self.actor.parameters()), td3.actor_lr)

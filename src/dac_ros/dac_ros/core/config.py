@@ -46,6 +46,9 @@ class TD3Config:
                                          "random until then (the authors' code: 1000; the paper does not say). "
                                          "Without it the first actor steps, taken on a barely trained critic, "
                                          "can saturate the tanh output for good")
+    critic_layer_norm: bool = documented(False, "layer normalisation (no learned scale) before every hidden ReLU of the "
+                                       "critics; bounds how far Q extrapolates into rarely visited states "
+                                       "(Ball et al. 2023); the paper has none")
     orthogonal_init: bool = documented(True, "orthogonal weights, zero biases, actor output gain 0.01 (the authors' code; "
                                      "the paper does not say); off: torch.nn.Linear's default")
 

@@ -72,12 +72,13 @@ class TwinCritic(nn.Module):
     """
 
     def __init__(self, in_dim: int, hidden: Sequence[int], generator: torch.Generator, n: int = 2,
-                 orthogonal: bool = True):
+                 orthogonal: bool = True, layer_norm: bool = False):
         super().__init__()
         if not hidden:
             raise ValueError("the critic needs at least one hidden layer")
         self.n = n
         self.hidden = tuple(hidden)
+        self.layer_norm = bool(layer_norm)
 
         def init_(w: torch.Tensor, b: torch.Tensor, fan_in: int) -> None:
             """One member's layer: orthogonal weights and zero bias (the authors'), or torch's default."""
@@ -108,14 +109,20 @@ class TwinCritic(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """``(B, in_dim)`` -> ``(n, B)`` Q-values."""
         batch = x.shape[0]
-        h = torch.relu(torch.addmm(self.b0, x, self.w0))  # (B, n * h1)
-        h = h.view(batch, self.n, self.hidden[0]).transpose(0, 1)  # (n, B, h1)
+        h = torch.addmm(self.b0, x, self.w0).view(batch, self.n, self.hidden[0])  # (B, n, h1)
+        h = self._activate(h).transpose(0, 1)  # (n, B, h1)
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             h = torch.baddbmm(b, h, w)
             if i < last:
-                h = torch.relu(h)
+                h = self._activate(h)
         return h.squeeze(-1)
+
+    def _activate(self, h: torch.Tensor) -> torch.Tensor:
+        """ReLU, after a parameter-free layer normalisation over the last (unit) axis if enabled."""
+        if self.layer_norm:
+            h = F.layer_norm(h, h.shape[-1:])
+        return torch.relu(h)
 
     def q1(self, x: torch.Tensor, detach_parameters: bool = False) -> torch.Tensor:
         """The first member only: ``(B, in_dim)`` -> ``(B,)``.
@@ -128,12 +135,12 @@ class TwinCritic(nn.Module):
         def p(t: torch.Tensor) -> torch.Tensor:
             return t.detach() if detach_parameters else t
 
-        h = torch.relu(torch.addmm(p(self.b0)[:h1], x, p(self.w0)[:, :h1]))
+        h = self._activate(torch.addmm(p(self.b0)[:h1], x, p(self.w0)[:, :h1]))
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             h = torch.addmm(p(b)[0], h, p(w)[0])
             if i < last:
-                h = torch.relu(h)
+                h = self._activate(h)
         return h.squeeze(-1)
 
 
