@@ -25,10 +25,10 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report import RESULTS, markdown_table, write_section  # noqa: E402
+from report import RESULTS, markdown_table, remove_section, write_section  # noqa: E402
 
 from dac_ros.core import AgentConfig, BCAgent, DACAgent, DiscriminatorConfig, TD3Config, variant  # noqa: E402
-from dac_ros.core.training import LoopConfig, TrainingLoop, first_step_reaching, train_bc  # noqa: E402
+from dac_ros.core.training import LoopConfig, TrainingLoop, train_bc  # noqa: E402
 from dac_ros.plotting import plot_seed_curves  # noqa: E402
 from dac_ros.train_cli import load_demonstrations, make_env  # noqa: E402
 
@@ -58,7 +58,13 @@ def run(name: str, task: str, seed: int, demos: list, cfg: LoopConfig, base: Age
             "spread_curve": [(e["env_steps"], e["logit_spread"]) for e in episodes if "logit_spread" in e][::5]}
 
 
-def render(args: argparse.Namespace, results: dict[str, list[dict[str, Any]]], command: str) -> str:
+def _first_reaching(out: dict[str, Any], threshold: float = 0.9) -> int | None:
+    """The first step count (env steps; BC: gradient steps) whose evaluation reached ``threshold``."""
+    key = out.get("x_key", "env_steps")
+    return next((int(r[key]) for r in out["evals"] if r["success_rate"] >= threshold), None)
+
+
+def render(args: argparse.Namespace, results: dict[str, list[dict[str, Any]]], command: str, note: str = "") -> str:
     # command: Markdown saying how the results were made
     """The report section (table, curves) of ``results`` (variant -> one dict per seed)."""
     slug = args.name or f"dac_{args.task.lower().replace('-', '_')}"
@@ -74,7 +80,7 @@ def render(args: argparse.Namespace, results: dict[str, list[dict[str, Any]]], c
 
     rows = []
     for name, rs in results.items():
-        reach = [first_step_reaching(o["evals"], "success_rate", 0.9) for o in rs]
+        reach = [_first_reaching(o) for o in rs]
         finals = [o["evals"][-1]["success_rate"] for o in rs]
         peaks = [max(r["success_rate"] for r in o["evals"]) for o in rs]
         scale = [o.get("scale", {}) for o in rs]
@@ -95,9 +101,9 @@ def render(args: argparse.Namespace, results: dict[str, list[dict[str, Any]]], c
             f"{args.eval_episodes} noise-free episodes on fixed varied seeds, "
             + (f"every {args.dense_eval_every} steps until {args.dense_eval_until}, then " if args.dense_eval_until > 0
                else "") + f"every {args.eval_every} steps.\n\n"
-            + markdown_table(["variant", "seeds", "env steps to 90 % (per seed)", "final success", "peak success",
+            + markdown_table(["variant", "seeds", "env steps to 90 % (per seed; BC: gradient steps)", "final success", "peak success",
                               "logit spread E-P (last 20 episodes)", "r(s_a)", "mean Q", "wall s/run"], rows)
-            + f"\n\n![success curves](plots/{plot.name})")
+            + (f"\n\n{note}" if note else "") + f"\n\n![success curves](plots/{plot.name})")
     raw = {"args": vars(args), "results": results}
     write_section(slug, f"DAC and variants on {args.task}", body, raw)
     return body
@@ -112,9 +118,10 @@ def _command_of(stored: dict[str, Any]) -> str:
     return " ".join(["python benchmarks/bench_dac_kuka.py", *(f.removesuffix(" True") for f in flags)])
 
 
-def combine(names: list[str], out_name: str) -> str:
+def combine(names: list[str], out_name: str, note: str = "") -> str:
     """Merge the results of sections ``names`` (runs of the same task and settings, e.g. one
-    process per seed) into one section ``out_name``."""
+    process per seed) into one section ``out_name`` (with ``note`` after its table); the merged
+    sections leave the report, their JSON stays (it is this section's source)."""
     merged: dict[str, list[dict[str, Any]]] = {}
     args = None
     for name in names:
@@ -131,8 +138,12 @@ def combine(names: list[str], out_name: str) -> str:
     assert args is not None
     args.name = out_name
     runs = "; ".join(f"`{_command_of(json.loads((RESULTS / f'{n}.json').read_text())['args'])}`" for n in names)
-    return render(args, merged, f"Runs (one process each): {runs}; merged by `python benchmarks/bench_dac_kuka.py "
-                                f"--combine {' '.join(names)} --name {out_name}`")
+    body = render(args, merged, f"Runs (one process each): {runs}; merged by `python benchmarks/bench_dac_kuka.py "
+                                f"--combine {' '.join(names)} --name {out_name}`", note)
+    for name in names:
+        if name != out_name:
+            remove_section(name)
+    return body
 
 
 def main() -> None:
@@ -152,6 +163,7 @@ def main() -> None:
     parser.add_argument("--disc-lr", type=float, default=1e-3)
     parser.add_argument("--critic-layer-norm", action="store_true", help="agent.td3.critic_layer_norm")
     parser.add_argument("--name", default=None, help="report section name (default: dac_<task>)")
+    parser.add_argument("--note", default="", help="with --combine: a paragraph placed after the table")
     parser.add_argument("--combine", nargs="+", metavar="SECTION", default=None,
                         help="measure nothing: merge the stored results of these sections (e.g. one run per "
                              "seed, run in parallel) into the section --name")
@@ -159,7 +171,7 @@ def main() -> None:
     if args.combine:
         if not args.name:
             parser.error("--combine needs --name")
-        print(combine(args.combine, args.name))
+        print(combine(args.combine, args.name, args.note))
         return
     torch.set_num_threads(1)
 
@@ -180,7 +192,7 @@ def main() -> None:
             results[name].append(out)
             last = out["evals"][-1]["success_rate"]
             print(f"{name} seed {seed}: final success {last:.2f}, to 90%: "
-                  f"{first_step_reaching(out['evals'], 'success_rate', 0.9)}, {out['seconds']:.0f} s", flush=True)
+                  f"{_first_reaching(out)}, {out['seconds']:.0f} s", flush=True)
 
     command = " ".join(["python benchmarks/bench_dac_kuka.py", *sys.argv[1:]])
     args.command = command

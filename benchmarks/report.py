@@ -79,6 +79,13 @@ def write_section(name: str, title: str, body_markdown: str, raw: dict[str, Any]
     return REPORT
 
 
+def remove_section(name: str) -> None:
+    """Drop section ``name`` from REPORT.md (e.g. once merged into another); its JSON stays."""
+    if REPORT.exists():
+        pattern = re.compile(rf"\n*<!-- BEGIN {re.escape(name)} -->.*?<!-- END {re.escape(name)} -->\n?", re.S)
+        REPORT.write_text(pattern.sub("\n\n", REPORT.read_text()).rstrip() + "\n")
+
+
 def markdown_table(header: list[str], rows: list[list[Any]]) -> str:
     """A GitHub-flavoured Markdown table."""
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
