@@ -56,6 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     algo.add_argument("--algo", default="dac", choices=sorted(VARIANT_HELP),
                       help="; ".join(f"{k}: {v}" for k, v in VARIANT_HELP.items()))
     algo.add_argument("--seed", type=int, default=0, help="seed of the agent and the training episodes")
+    algo.add_argument("--critic-layer-norm", action="store_true",
+                      help="layer normalisation before every hidden ReLU of the critics (bounds Q's "
+                           "extrapolation; off in the paper)")
     algo.add_argument("--normalize-obs", action="store_true",
                       help="standardise observations with the expert's statistics")
     algo.add_argument("--schedule", choices=["episode", "step"], default="episode",
@@ -160,7 +163,8 @@ def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
         base = AgentConfig(subsampling=subsampling, normalize_observations=args.normalize_obs,
                            keep_idle_expert_steps=args.keep_idle, start_steps=args.start_steps, schedule=args.schedule,
                            updates_per_step=args.updates_per_step,
-                           td3=TD3Config(actor_hidden=hidden, critic_hidden=hidden),
+                           td3=TD3Config(actor_hidden=hidden, critic_hidden=hidden,
+                                         critic_layer_norm=args.critic_layer_norm),
                            discriminator=DiscriminatorConfig(
                                hidden=tuple(int(h) for h in args.disc_hidden.split(",")), lr=args.disc_lr,
                                gradient_penalty=args.gradient_penalty))
