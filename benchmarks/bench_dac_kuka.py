@@ -121,7 +121,7 @@ def _command_of(stored: dict[str, Any]) -> str:
 def combine(names: list[str], out_name: str, note: str = "") -> str:
     """Merge the results of sections ``names`` (runs of the same task and settings, e.g. one
     process per seed) into one section ``out_name`` (with ``note`` after its table); the merged
-    sections leave the report, their JSON stays (it is this section's source)."""
+    sections and their plots leave the report, their JSON stays (it is this section's source)."""
     merged: dict[str, list[dict[str, Any]]] = {}
     args = None
     for name in names:
@@ -143,6 +143,7 @@ def combine(names: list[str], out_name: str, note: str = "") -> str:
     for name in names:
         if name != out_name:
             remove_section(name)
+            (Path(__file__).resolve().parent / "plots" / f"{name}.png").unlink(missing_ok=True)
     return body
 
 
