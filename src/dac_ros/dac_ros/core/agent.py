@@ -302,39 +302,31 @@ class DACAgent:
         policy = self.replay.sample(n)
         expert = self.expert.sample(n)
         alpha = torch.rand(n, generator=self.generator)
-        if isinstance(self.discriminator, Discriminator):   # gradients in closed form (same values)
+        if isinstance(self.discriminator, Discriminator):   # gradients in closed form
             mixed = losses.interpolate([expert.obs_act], [policy.obs_act], alpha)[0]
             loss, gp, e, p = self.discriminator.loss_gradients_(
                 torch.cat([policy.obs_act, expert.obs_act, mixed]), n, expert.weights,
                 self.config.discriminator.gradient_penalty)
         else:
-            total, loss, gp, e, p = self._discriminator_losses(policy, expert, alpha)
+            total, loss, gp, e, p = self._airl_losses(policy, expert, alpha)
             self.discriminator_optimizer.zero_grad(set_to_none=True)
             total.backward()
         self.discriminator_optimizer.step()
         self.discriminator_steps += 1
         stats.add(disc_loss=loss, disc_gp=gp, expert_logit=e, policy_logit=p, logit_spread=e - p)
 
-    def _discriminator_losses(self, policy: Batch, expert: Batch, alpha: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """``(total, GAN loss, penalty, mean expert logit, mean policy logit)`` of one step (scalars),
-        by autograd: the AIRL discriminator's path, and the reference the GAIL discriminator's
-        closed-form gradients (:meth:`Discriminator.loss_gradients_`) are tested against."""
+    def _airl_losses(self, policy: Batch, expert: Batch, alpha: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """``(total, GAN loss, penalty, mean expert logit, mean policy logit)`` of one AIRL step
+        (scalars), by autograd: the logit is a function of ``(s, s')`` and the penalty is taken
+        over both. (The GAIL discriminator computes the same quantities, and their gradients,
+        in closed form: :meth:`Discriminator.loss_gradients_`.)"""
         d, lam = self.discriminator, self.config.discriminator.gradient_penalty
-        n = alpha.shape[0]
         gp = torch.zeros(())
-        if isinstance(d, Discriminator):
-            # One pass over [policy; expert; interpolates], the penalty's gradient in closed form.
-            mixed = losses.interpolate([expert.obs_act], [policy.obs_act], alpha)[0]
-            logits, grad = d.logits_with_input_grad(torch.cat([policy.obs_act, expert.obs_act, mixed]), n)
-            policy_logits, expert_logits = logits[:n], logits[n:2 * n]
-            if lam > 0:
-                gp = losses.penalty_from_gradients(grad)
-        else:  # AIRL: a function of (s, s'); the penalty is taken over both, by autograd
-            policy_logits, expert_logits = self._logits(policy), self._logits(expert)
-            if lam > 0:
-                mixed = losses.interpolate([expert.obs, expert.next_obs, self._next_weight(expert)],
-                                           [policy.obs, policy.next_obs, self._next_weight(policy)], alpha)
-                gp = losses.gradient_penalty(lambda s, s2, w: d(s, None, s2, w), mixed, n_differentiable=2)
+        policy_logits, expert_logits = self._logits(policy), self._logits(expert)
+        if lam > 0:
+            mixed = losses.interpolate([expert.obs, expert.next_obs, self._next_weight(expert)],
+                                       [policy.obs, policy.next_obs, self._next_weight(policy)], alpha)
+            gp = losses.gradient_penalty(lambda s, s2, w: d(s, None, s2, w), mixed, n_differentiable=2)
         loss = losses.discriminator_loss(expert_logits, policy_logits, expert.weights)
         total = loss + lam * gp if lam > 0 else loss
         return total, loss.detach(), gp.detach(), expert_logits.detach().mean(), policy_logits.detach().mean()
