@@ -17,8 +17,17 @@ pytestmark = pytest.mark.ros
 SIM_ARGS = ["--ros-args", "-p", "mode:=realtime", "-p", "seed:=7"]
 
 
-def start_pipeline(node_process, tmp_path: Path, num_episodes: int, session: str = "e2e", teleop_seed: int = 1):
+def start_pipeline(node_process, tmp_path: Path, num_episodes: int, session: str = "e2e", teleop_seed: int = 1,
+                   ros_client=None, subscription=None):
+    """Simulator, operator, recorder. With ``subscription`` (of ``ros_client``), the operator and the
+    recorder start only once it is matched to the simulator, so it sees every message from the first."""
     sim = node_process("dac_kuka_sim", "kuka_sim", *SIM_ARGS)
+    if subscription is not None:
+        deadline = time.monotonic() + 60
+        while subscription.get_publisher_count() == 0:
+            assert time.monotonic() < deadline and sim.alive(), sim.log()
+            ros_client.spin_for(0.1)
+        ros_client.spin_for(0.5)
     teleop = node_process("dac_ros", "synthetic_teleop", "--ros-args", "-p", f"seed:={teleop_seed}")
     recorder = node_process("dac_ros", "demo_recorder", "--ros-args", "-p", f"output_dir:={tmp_path}",
                             "-p", f"session:={session}", "-p", f"num_episodes:={num_episodes}",
@@ -47,10 +56,10 @@ def test_three_episodes_recorded_and_equal_to_what_the_simulator_published(node_
     from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 
     published: dict[tuple[int, int], Transition] = {}
-    ros_client.node.create_subscription(
+    sub = ros_client.node.create_subscription(
         Transition, "/transition", lambda m: published.__setitem__((m.episode_id, m.step), m),
         QoSProfile(depth=200, reliability=QoSReliabilityPolicy.RELIABLE))
-    procs = start_pipeline(node_process, tmp_path, num_episodes=3)
+    procs = start_pipeline(node_process, tmp_path, num_episodes=3, ros_client=ros_client, subscription=sub)
     session = tmp_path / "e2e"
 
     deadline = time.monotonic() + 180
