@@ -124,8 +124,10 @@ def combine(names: list[str], out_name: str, note: str = "") -> str:
     sections and their plots leave the report, their JSON stays (it is this section's source)."""
     merged: dict[str, list[dict[str, Any]]] = {}
     args = None
+    commands = []
     for name in names:
         data = json.loads((RESULTS / f"{name}.json").read_text())
+        commands.append(_command_of(data["args"]))
         stored = argparse.Namespace(**data["args"])
         if args is None:
             args = stored
@@ -137,7 +139,7 @@ def combine(names: list[str], out_name: str, note: str = "") -> str:
             merged.setdefault(variant_name, []).extend(runs)
     assert args is not None
     args.name = out_name
-    runs = "; ".join(f"`{_command_of(json.loads((RESULTS / f'{n}.json').read_text())['args'])}`" for n in names)
+    runs = "; ".join(f"`{c}`" for c in commands)
     body = render(args, merged, f"Runs (one process each): {runs}; merged by `python benchmarks/bench_dac_kuka.py "
                                 f"--combine {' '.join(names)} --name {out_name}`", note)
     for name in names:

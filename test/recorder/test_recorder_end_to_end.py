@@ -23,10 +23,7 @@ def start_pipeline(node_process, tmp_path: Path, num_episodes: int, session: str
     recorder start only once it is matched to the simulator, so it sees every message from the first."""
     sim = node_process("dac_kuka_sim", "kuka_sim", *SIM_ARGS)
     if subscription is not None:
-        deadline = time.monotonic() + 60
-        while subscription.get_publisher_count() == 0:
-            assert time.monotonic() < deadline and sim.alive(), sim.log()
-            ros_client.spin_for(0.1)
+        assert ros_client.spin_until(lambda: subscription.get_publisher_count() > 0, timeout=60), sim.log()
         ros_client.spin_for(0.5)
     teleop = node_process("dac_ros", "synthetic_teleop", "--ros-args", "-p", f"seed:={teleop_seed}")
     recorder = node_process("dac_ros", "demo_recorder", "--ros-args", "-p", f"output_dir:={tmp_path}",

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .layout import PUSH_APPROACH_DISTANCE, PUSH_HEIGHT, PUSH_NEXT, REACH, observation_layout
+from .layout import PUSH_APPROACH_DISTANCE, PUSH_HEIGHT, PUSH_NEXT, REACH, approach_point, observation_layout
 
 #: Reach: the expert aims this far above the target block's centre (inside the 5 cm success distance).
 REACH_HOVER = 0.035
@@ -102,7 +102,7 @@ class PushNextExpert(ScriptedExpert):
         tool_from_block = -push[:2]
         along = float(tool_from_block @ direction)
         lateral = tool_from_block - along * direction
-        to_approach = push[:2] - PUSH_APPROACH_DISTANCE * direction   # to the spot behind the block
+        to_approach = approach_point(push, partner)[:2]   # to the spot behind the block (tool-relative)
         lowered = height < PUSH_HEIGHT + 0.008
         if lowered and np.linalg.norm(lateral) < 0.02 and -PUSH_APPROACH_DISTANCE - 0.02 < along < -0.04:
             xy = PUSH_SPEED * direction - 0.5 * lateral

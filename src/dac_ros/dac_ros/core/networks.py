@@ -182,9 +182,9 @@ class Discriminator(nn.Module):
         ``n_grad`` rows, ``(n_grad, in)``.
 
         The input gradient is written out by the chain rule for the tanh MLP, so it is an
-        ordinary (first-order) function of the parameters: the gradient penalty then needs
-        one backward pass and no double backpropagation. Equal to ``autograd.grad`` of
-        :meth:`forward` (tested).
+        ordinary (first-order) function of the parameters: a penalty on it needs one backward
+        pass and no double backpropagation. Equal to ``autograd.grad`` of :meth:`forward`
+        (tested); it is the readable reference that :meth:`loss_gradients_` is tested against.
         """
         linears = [m for m in self.mlp.net if isinstance(m, nn.Linear)]
         hidden = []
@@ -210,8 +210,8 @@ class Discriminator(nn.Module):
         gradients, exactly as the autograd path computes it (tested); its gradient is
         stored in every parameter's ``.grad``. The GAN part is ordinary backpropagation; the
         penalty's part runs back through the chain rule of :meth:`logits_with_input_grad`
-        and joins the backward pass at each hidden layer. About half the time of autograd
-        on these small networks, whose step is dominated by per-operation overhead.
+        and joins the backward pass at each hidden layer. Measured about 12 % faster than
+        autograd on the 100-100 network (the step's matrix products dominate either way).
 
         Returns:
             ``(GAN loss, penalty, mean expert logit, mean policy logit)``, scalars.
