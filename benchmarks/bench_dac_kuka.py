@@ -97,6 +97,7 @@ def render(args: argparse.Namespace, results: dict[str, list[dict[str, Any]]], c
     body = (f"{command}. {args.demos} scripted demonstrations per seed (noise {args.demo_noise}, "
             f"not subsampled), paper settings otherwise (with the authors' 1000-update actor warm-up"
             + ("; critics with layer normalisation" if getattr(args, "critic_layer_norm", False) else "")
+            + (f"; discount gamma {args.gamma}" if getattr(args, "gamma", 0.99) != 0.99 else "")
             + "); evaluation: "
             f"{args.eval_episodes} noise-free episodes on fixed varied seeds, "
             + (f"every {args.dense_eval_every} steps until {args.dense_eval_until}, then " if args.dense_eval_until > 0
@@ -165,6 +166,7 @@ def main() -> None:
     parser.add_argument("--normalize-obs", action="store_true")
     parser.add_argument("--disc-lr", type=float, default=1e-3)
     parser.add_argument("--critic-layer-norm", action="store_true", help="agent.td3.critic_layer_norm")
+    parser.add_argument("--gamma", type=float, default=0.99, help="agent.td3.gamma (paper: 0.99)")
     parser.add_argument("--name", default=None, help="report section name (default: dac_<task>)")
     parser.add_argument("--note", default="", help="with --combine: a paragraph placed after the table")
     parser.add_argument("--combine", nargs="+", metavar="SECTION", default=None,
@@ -180,7 +182,7 @@ def main() -> None:
 
     base = AgentConfig(subsampling=1, normalize_observations=args.normalize_obs,
                        discriminator=DiscriminatorConfig(lr=args.disc_lr),
-                       td3=TD3Config(critic_layer_norm=args.critic_layer_norm))
+                       td3=TD3Config(critic_layer_norm=args.critic_layer_norm, gamma=args.gamma))
     cfg = LoopConfig(total_steps=args.steps, eval_every=args.eval_every, dense_eval_every=args.dense_eval_every,
                      dense_eval_until=args.dense_eval_until, eval_episodes=args.eval_episodes)
     results: dict[str, list[dict[str, Any]]] = {v: [] for v in args.variants}

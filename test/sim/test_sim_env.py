@@ -41,7 +41,7 @@ def test_gymnasium_env_checker(task):
         env.close()
 
 
-@pytest.mark.parametrize("task,dim", [("KukaReach-v0", 42), ("KukaPushNext-v0", 51)])
+@pytest.mark.parametrize("task,dim", [("KukaReach-v0", 42), ("KukaPushNext-v0", 54)])
 def test_make_exposes_contract_attributes(task, dim):
     # (gym.make's own max_episode_steps argument adds gymnasium's TimeLimit wrapper instead.)
     env = gym.make(f"dac_kuka_sim/{task}", control_hz=20.0, substeps=12, max_step=0.02)

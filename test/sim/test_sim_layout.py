@@ -30,7 +30,8 @@ def test_readme_table_is_the_layout(task):
 
 
 @pytest.mark.parametrize("task,dim,encoding", [("KukaReach-v0", 42, ["target", "target_pos"]),
-                                               ("KukaPushNext-v0", 51, ["push", "next_to", "push_pos", "next_to_pos", "approach_pos"])])
+                                               ("KukaPushNext-v0", 54, ["push", "next_to", "push_pos", "next_to_pos", "approach_pos",
+                                                                         "approach_fine"])])
 def test_fields_are_contiguous_and_complete(task, dim, encoding):
     layout = observation_layout(task)
     assert layout.dim == dim
@@ -70,8 +71,9 @@ def test_observation_matches_simulator_state(task):
                 assert parts["next_to"].sum() == 1 and np.argmax(parts["next_to"]) == partner != 2
                 np.testing.assert_allclose(parts["next_to_pos"] * GOAL_POSITION_SCALE, blocks[partner] - blocks[2],
                                            atol=1e-6)
-                np.testing.assert_allclose(parts["approach_pos"] * GOAL_POSITION_SCALE,
-                                           approach_point(blocks[2], blocks[partner]) - tool, atol=1e-6)
+                to_approach = approach_point(blocks[2], blocks[partner]) - tool
+                np.testing.assert_allclose(parts["approach_pos"] * GOAL_POSITION_SCALE, to_approach, atol=1e-6)
+                np.testing.assert_allclose(parts["approach_fine"], np.clip(to_approach / 0.02, -1, 1), atol=1e-5)
             obs, *_ = env.step(np.array([0.5, -1.0, -1.0]))
     finally:
         env.close()
@@ -88,6 +90,18 @@ def test_approach_point_by_hand():
         np.array([0.585, 0.0, 0.16]), np.array([1, 0, 0, 0, 1, 0], np.float32))
     np.testing.assert_allclose(observation_layout("KukaPushNext-v0").get(obs, "approach_pos"), [-1.0, -0.9, -1.85],
                                atol=1e-5)
+    np.testing.assert_array_equal(observation_layout("KukaPushNext-v0").get(obs, "approach_fine"), [-1, -1, -1])
+
+
+def test_approach_fine_magnifies_the_last_centimetres():
+    """approach_pos in 2 cm units, clipped: 1 cm -> 0.5, -0.5 cm -> -0.25, 3 cm -> 1 (clipped)."""
+    layout = observation_layout("KukaPushNext-v0")
+    blocks = np.array([[0.5, 0.0, 0.025], [0.5, 0.2, 0.025], [0.7, 0.2, 0.025]])
+    tool = np.array([0.5, -0.09, 0.015]) - np.array([0.01, -0.005, 0.03])   # approach point minus the offset
+    obs = layout.encode(tool, np.array([-1.0, 0, 0, 0, 1, 0]), blocks, np.tile([1.0, 0, 0, 0, 1, 0], (3, 1)),
+                        np.array([0.585, 0.0, 0.16]), np.array([1, 0, 0, 0, 1, 0], np.float32))
+    np.testing.assert_allclose(layout.get(obs, "approach_fine"), [0.5, -0.25, 1.0], atol=1e-5)
+    np.testing.assert_allclose(layout.get(obs, "approach_pos"), [0.1, -0.05, 0.3], atol=1e-5)
 
 
 def test_block_yaw_is_readable_from_rot():

@@ -182,7 +182,7 @@ def test_params_file_namespace_and_task_switch(node_process, ros_client, tmp_pat
     sim.wait_ready()
     assert ros_client.spin_until(lambda: sub.get_publisher_count() > 0), proc.log()
     response = sim.reset(target=2)
-    assert len(response.observation) == 51 and response.target == 2
+    assert len(response.observation) == 54 and response.target == 2
     messages = [sim.step(np.array([0.0, 0.0, -1.0])) for _ in range(3)]
     assert [m.truncated for m in messages] == [False, False, True] and messages[0].task == "KukaPushNext-v0"
     assert messages[-1].header.stamp.nanosec == 150_000_000          # 3 steps at 20 Hz of simulated time

@@ -113,7 +113,7 @@ def test_termination_truncation_and_reward(task):
 @pytest.mark.parametrize("task", TASKS)
 def test_demonstrations_have_the_contract_shape_and_replay_exactly(task):
     episodes = collect_demonstrations(task, 3, noise=0.2, seed=7)
-    dim = {"KukaReach-v0": 42, "KukaPushNext-v0": 51}[task]
+    dim = {"KukaReach-v0": 42, "KukaPushNext-v0": 54}[task]
     assert [e["seed"] for e in episodes] == episode_seeds(7, 3)
     for e in episodes:
         steps = len(e["actions"])

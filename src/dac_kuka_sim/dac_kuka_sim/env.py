@@ -8,7 +8,7 @@ its TimeLimit wrapper on top, which truncates at the smaller of the two
 limits); pass it to :class:`KukaBlockEnv` directly to change the
 environment's own limit.
 
-* Observation: see :mod:`dac_kuka_sim.layout` (42 entries for Reach, 51 for PushNext).
+* Observation: see :mod:`dac_kuka_sim.layout` (42 entries for Reach, 54 for PushNext).
 * Action: ``(dx, dy, dz)`` in [-1, 1]^3, float32; the tool point's target is its
   measured position plus ``action * max_step`` metres (3 cm by default), clipped
   to the workspace box; the tool is held pointing down.

@@ -21,6 +21,8 @@ goal offsets       3/9   Reach: ``target_pos``, the target block's centre minus 
                          on the line from its partner, :data:`PUSH_HEIGHT` relative to
                          its centre) minus the tool point; all divided by
                          :data:`GOAL_POSITION_SCALE` (0.1 m): unit = 10 cm
+``approach_fine``  3     PushNext only: ``approach_pos`` magnified, in 2 cm units
+                         (:data:`FINE_POSITION_SCALE`), each entry clipped to [-1, 1]
 =================  ====  ==============================================================
 
 for blocks ``i = 0, 1, 2`` (red, green, blue). Why this form:
@@ -48,6 +50,12 @@ for blocks ``i = 0, 1, 2`` (red, green, blue). Why this form:
   where to push from is a nonlinear function of two offsets (the block's offset
   minus 9 cm along the unit vector to its partner), which the policy would
   otherwise have to learn before it can learn to push.
+* ``approach_fine`` is the last few centimetres of that approach, magnified:
+  the push only goes straight when it starts within 1-2 cm of the line, a
+  tenth of a unit of ``approach_pos``, too small a signal for the learned
+  policies to settle on (measured, DAC on the approach stage alone: the tool
+  stopped 3-8 cm off the spot; with this field it got there in about 8 steps).
+  Clipped to [-1, 1], it stays small away from the spot.
 * Orientations use the continuous 6-number form (two rotation-matrix columns):
   no quaternion sign flip, no angle wrap-around, entries in [-1, 1].
 * The tool's own position (relative to the workspace box centre) tells the
@@ -72,16 +80,18 @@ from functools import lru_cache
 
 import numpy as np
 
-#: Version of this layout, stored in every recorded bag (``observation_layout``): 3 = PushNext
-#: gains ``approach_pos`` (51 entries; Reach unchanged); 2 = state positions in metres, goal
+#: Version of this layout, stored in every recorded bag (``observation_layout``): 4 = PushNext
+#: gains ``approach_fine`` (54 entries; Reach unchanged); 3 = PushNext gains ``approach_pos``; 2 = state positions in metres, goal
 #: offsets in 10 cm units; 1 (bags without the key) = every position in 10 cm units.
 #: Observations of different versions differ in size or in meaning.
-LAYOUT_VERSION = 3
+LAYOUT_VERSION = 4
 #: Metres per observation unit of the state's position entries (``block_i_pos``, ``ee_pos``).
 STATE_POSITION_SCALE = 1.0
 #: Metres per observation unit of the goal offsets (``target_pos``, ``push_pos``, ``next_to_pos``,
 #: ``approach_pos``).
 GOAL_POSITION_SCALE = 0.1
+#: Metres per unit of PushNext's ``approach_fine`` (whose entries are clipped to [-1, 1]).
+FINE_POSITION_SCALE = 0.02
 #: Number of blocks in the scene.
 NUM_BLOCKS = 3
 #: Block colours, in block index order (the one-hot index of a block).
@@ -179,7 +189,7 @@ class ObservationLayout:
             block_pos: ``(NUM_BLOCKS, 3)`` block centres, metres.
             block_rot6: ``(NUM_BLOCKS, 6)`` block orientations.
             workspace_centre: ``(3,)`` centre of the workspace box, metres.
-            task_vector: the task encoding (one-hots), length ``dim - 9 * (NUM_BLOCKS + 1)``.
+            task_vector: the task encoding, Reach ``(3,)`` (one-hot), PushNext ``(6,)`` (two one-hots).
         Returns:
             ``(dim,)`` float32, clipped to :meth:`bounds`.
         """
@@ -193,8 +203,9 @@ class ObservationLayout:
             goal = [rel_m[chosen[0]] / GOAL_POSITION_SCALE]
         else:
             push, partner = block_pos[chosen[0]], block_pos[chosen[1]]
+            to_approach = approach_point(push, partner) - tool_pos
             goal = [rel_m[chosen[0]] / GOAL_POSITION_SCALE, (partner - push) / GOAL_POSITION_SCALE,
-                    (approach_point(push, partner) - tool_pos) / GOAL_POSITION_SCALE]
+                    to_approach / GOAL_POSITION_SCALE, np.clip(to_approach / FINE_POSITION_SCALE, -1.0, 1.0)]
         obs = np.concatenate([np.concatenate([rel, block_rot6], axis=1).ravel(), ee, tool_rot6, task_vector, *goal])
         return np.clip(obs.astype(np.float32), *self._bounds)
 
@@ -216,6 +227,12 @@ GOAL_FIELDS = {
                 ("approach_pos", "world axes, from the tool point",
                  "where the push starts (9 cm behind the block to push, on the line from its partner, "
                  "1 cm below its centre) minus tool point")],
+}
+
+#: Magnified, clipped copies of goal offsets (no ``scale``: beyond the clip they do not give metres).
+FINE_FIELDS = {
+    PUSH_NEXT: [("approach_fine", "world axes, from the tool point",
+                 "`approach_pos` in 2 cm units, each entry clipped to [-1, 1]")],
 }
 
 
@@ -245,6 +262,8 @@ def _build(task: str, task_fields: list[tuple[str, str]]) -> ObservationLayout:
         raw.append(Field(name, NUM_BLOCKS, "1", "-", description, 0.0, 1.0))
     for name, frame, description in GOAL_FIELDS[task]:
         raw.append(Field(name, 3, "0.1 m", frame, description, *goal_bounds, scale=GOAL_POSITION_SCALE))
+    for name, frame, description in FINE_FIELDS.get(task, []):
+        raw.append(Field(name, 3, "0.02 m, clipped", frame, description, -1.0, 1.0))
     fields, start = [], 0
     for f in raw:
         fields.append(dataclasses.replace(f, start=start))

@@ -59,6 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
     algo.add_argument("--critic-layer-norm", action="store_true",
                       help="layer normalisation before every hidden ReLU of the critics (bounds Q's "
                            "extrapolation; off in the paper)")
+    algo.add_argument("--gamma", type=float, default=0.99,
+                      help="discount factor (paper: 0.99; the benchmark report gives Kuka-PushNext's 0.95)")
     algo.add_argument("--normalize-obs", action="store_true",
                       help="standardise observations with the expert's statistics")
     algo.add_argument("--schedule", choices=["episode", "step"], default="episode",
@@ -164,7 +166,7 @@ def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
                            keep_idle_expert_steps=args.keep_idle, start_steps=args.start_steps, schedule=args.schedule,
                            updates_per_step=args.updates_per_step,
                            td3=TD3Config(actor_hidden=hidden, critic_hidden=hidden,
-                                         critic_layer_norm=args.critic_layer_norm),
+                                         critic_layer_norm=args.critic_layer_norm, gamma=args.gamma),
                            discriminator=DiscriminatorConfig(
                                hidden=tuple(int(h) for h in args.disc_hidden.split(",")), lr=args.disc_lr,
                                gradient_penalty=args.gradient_penalty))
