@@ -94,3 +94,13 @@ def test_best_checkpoint_follows_the_best_evaluation(tmp_path):
     state = torch.load(best, weights_only=True)
     assert state["counters"]["env_steps"] == 30 and "replay" not in state
     assert [r["env_steps"] for r in run.evaluations()] == [0, 10, 20, 30]
+
+
+def test_trainer_flags_reach_the_agent_config():
+    from dac_ros.train_cli import build_parser, resolve_settings
+
+    td3 = resolve_settings(build_parser().parse_args(["--task", "point-reach"]))["agent"]["td3"]
+    assert td3["gamma"] == 0.99 and td3["critic_layer_norm"] is False   # the paper's settings by default
+    args = build_parser().parse_args(["--task", "point-reach", "--gamma", "0.95", "--critic-layer-norm"])
+    td3 = resolve_settings(args)["agent"]["td3"]
+    assert td3["gamma"] == 0.95 and td3["critic_layer_norm"] is True
