@@ -53,8 +53,10 @@ for blocks ``i = 0, 1, 2`` (red, green, blue). Why this form:
 * ``approach_fine`` is the last few centimetres of that approach, magnified:
   the push only goes straight when it starts within 1-2 cm of the line, a
   tenth of a unit of ``approach_pos``, too small a signal for the learned
-  policies to settle on (measured, DAC on the approach stage alone: the tool
-  stopped 3-8 cm off the spot; with this field it got there in about 8 steps).
+  policies to settle on: without this field DAC's policies stopped 3-8 cm off
+  the spot. On the approach stage alone (``benchmarks/bench_pushnext_stages.py``,
+  16k env steps, reach the spot within 1.5 cm) success went from 50-53 % to
+  97-100 % for TD3 on a dense reward and from 3-7 % to 87-100 % for DAC.
   Clipped to [-1, 1], it stays small away from the spot.
 * Orientations use the continuous 6-number form (two rotation-matrix columns):
   no quaternion sign flip, no angle wrap-around, entries in [-1, 1].
@@ -81,8 +83,9 @@ from functools import lru_cache
 import numpy as np
 
 #: Version of this layout, stored in every recorded bag (``observation_layout``): 4 = PushNext
-#: gains ``approach_fine`` (54 entries; Reach unchanged); 3 = PushNext gains ``approach_pos``; 2 = state positions in metres, goal
-#: offsets in 10 cm units; 1 (bags without the key) = every position in 10 cm units.
+#: gains ``approach_fine`` (54 entries; Reach unchanged); 3 = PushNext gains ``approach_pos``;
+#: 2 = state positions in metres, goal offsets in 10 cm units; 1 (bags without the key) = every
+#: position in 10 cm units.
 #: Observations of different versions differ in size or in meaning.
 LAYOUT_VERSION = 4
 #: Metres per observation unit of the state's position entries (``block_i_pos``, ``ee_pos``).

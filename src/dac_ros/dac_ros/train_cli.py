@@ -60,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="layer normalisation before every hidden ReLU of the critics (bounds Q's "
                            "extrapolation; off in the paper)")
     algo.add_argument("--gamma", type=float, default=0.99,
-                      help="discount factor (paper: 0.99; the benchmark report gives Kuka-PushNext's 0.95)")
+                      help="discount factor (paper: 0.99; Kuka-PushNext learns with 0.95, see the benchmark report)")
     algo.add_argument("--normalize-obs", action="store_true",
                       help="standardise observations with the expert's statistics")
     algo.add_argument("--schedule", choices=["episode", "step"], default="episode",
