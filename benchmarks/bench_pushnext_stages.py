@@ -134,7 +134,7 @@ def run(stage: str, layout: int, algo: str, seed: int, args: argparse.Namespace)
     env, eval_env = StageEnv(stage, layout, algo == "td3"), StageEnv(stage, layout, False)
     demos = None if algo == "td3" else stage_demonstrations(stage, layout, args.demos, args.demo_noise, seed)
     config = variant(algo, AgentConfig(subsampling=1, td3=TD3Config(gamma=args.gamma)))
-    agent = DACAgent(env.dim, 3, config, demos, seed=seed)
+    agent = DACAgent(env.dim, env.action_space.shape[0], config, demos, seed=seed)
     loop = LoopConfig(total_steps=args.steps, eval_every=args.eval_every, dense_eval_until=0,
                       eval_episodes=args.eval_episodes, train_seed=seed * 100_003)
 
@@ -144,7 +144,8 @@ def run(stage: str, layout: int, algo: str, seed: int, args: argparse.Namespace)
 
     start = time.perf_counter()
     evals = TrainingLoop(agent, env, eval_env, loop, on_eval=progress).run()
-    env.close(), eval_env.close()
+    env.close()
+    eval_env.close()
     return {"evals": evals, "seconds": time.perf_counter() - start, "seed": seed,
             "demo_length": None if demos is None else float(np.mean([len(d.actions) for d in demos]))}
 
