@@ -32,6 +32,7 @@ from dac_ros.core.training import LoopConfig, TrainingLoop, train_bc  # noqa: E4
 from dac_ros.plotting import plot_seed_curves  # noqa: E402
 from dac_ros.train_cli import load_demonstrations, make_env  # noqa: E402
 
+PAPER_GAMMA = TD3Config().gamma
 SCALE_KEYS = ["logit_spread", "expert_logit", "policy_logit", "absorbing_reward", "absorbing_q", "q", "reward"]
 
 
@@ -97,7 +98,7 @@ def render(args: argparse.Namespace, results: dict[str, list[dict[str, Any]]], c
     body = (f"{command}. {args.demos} scripted demonstrations per seed (noise {args.demo_noise}, "
             f"not subsampled), paper settings otherwise (with the authors' 1000-update actor warm-up"
             + ("; critics with layer normalisation" if getattr(args, "critic_layer_norm", False) else "")
-            + (f"; discount gamma {args.gamma}" if getattr(args, "gamma", 0.99) != 0.99 else "")
+            + (f"; discount gamma {args.gamma}" if getattr(args, "gamma", PAPER_GAMMA) != PAPER_GAMMA else "")
             + "); evaluation: "
             f"{args.eval_episodes} noise-free episodes on fixed varied seeds, "
             + (f"every {args.dense_eval_every} steps until {args.dense_eval_until}, then " if args.dense_eval_until > 0
@@ -166,7 +167,7 @@ def main() -> None:
     parser.add_argument("--normalize-obs", action="store_true")
     parser.add_argument("--disc-lr", type=float, default=1e-3)
     parser.add_argument("--critic-layer-norm", action="store_true", help="agent.td3.critic_layer_norm")
-    parser.add_argument("--gamma", type=float, default=0.99, help="agent.td3.gamma (paper: 0.99)")
+    parser.add_argument("--gamma", type=float, default=PAPER_GAMMA, help=f"agent.td3.gamma (paper: {PAPER_GAMMA})")
     parser.add_argument("--name", default=None, help="report section name (default: dac_<task>)")
     parser.add_argument("--note", default="", help="with --combine: a paragraph placed after the table")
     parser.add_argument("--combine", nargs="+", metavar="SECTION", default=None,
