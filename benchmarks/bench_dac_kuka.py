@@ -6,7 +6,7 @@
 For each variant and seed: the evaluation success curve (``--eval-episodes`` noise-free
 episodes on fixed, varied reset seeds; every ``--dense-eval-every`` steps until
 ``--dense-eval-until``, then every ``--eval-every``), the first evaluation at which success
-reached 90 %, and the discriminator's reward scale (logit spread between expert and policy
+reached 80 % and 90 %, and the discriminator's reward scale (logit spread between expert and policy
 batches, learned absorbing-state reward, value estimates), averaged over the last 20
 training episodes. BC is trained on the same demonstrations and evaluated on the same
 episodes (its x axis is gradient steps). Demonstrations are not subsampled (the paper's
@@ -81,7 +81,7 @@ def render(args: argparse.Namespace, results: dict[str, list[dict[str, Any]]], c
 
     rows = []
     for name, rs in results.items():
-        reach = [_first_reaching(o) for o in rs]
+        reach = {t: [_first_reaching(o, t) for o in rs] for t in (0.8, 0.9)}
         finals = [o["evals"][-1]["success_rate"] for o in rs]
         peaks = [max(r["success_rate"] for r in o["evals"]) for o in rs]
         scale = [o.get("scale", {}) for o in rs]
@@ -91,7 +91,7 @@ def render(args: argparse.Namespace, results: dict[str, list[dict[str, Any]]], c
             return ", ".join(f"{v:.2f}" for v in vals) if vals else "-"
 
         rows.append([name, ", ".join(str(o.get("seed", "?")) for o in rs),
-                     ", ".join("never" if r is None else str(r) for r in reach),
+                     *(", ".join("never" if r is None else str(r) for r in reach[t]) for t in (0.8, 0.9)),
                      ", ".join(f"{f:.2f}" for f in finals), ", ".join(f"{p:.2f}" for p in peaks),
                      fmt("logit_spread"), fmt("absorbing_reward"), fmt("q"),
                      f"{np.median([o['seconds'] for o in rs]):.0f}"])
@@ -103,7 +103,8 @@ def render(args: argparse.Namespace, results: dict[str, list[dict[str, Any]]], c
             f"{args.eval_episodes} noise-free episodes on fixed varied seeds, "
             + (f"every {args.dense_eval_every} steps until {args.dense_eval_until}, then " if args.dense_eval_until > 0
                else "") + f"every {args.eval_every} steps.\n\n"
-            + markdown_table(["variant", "seeds", "env steps to 90 % (per seed; BC: gradient steps)", "final success", "peak success",
+            + markdown_table(["variant", "seeds", "env steps to 80 % (per seed; BC: gradient steps)", "to 90 %",
+                              "final success", "peak success",
                               "logit spread E-P (last 20 episodes)", "r(s_a)", "mean Q", "wall s/run"], rows)
             + (f"\n\n{note}" if note else "") + f"\n\n![success curves](plots/{plot.name})")
     raw = {"args": vars(args), "results": results}
