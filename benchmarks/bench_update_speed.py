@@ -6,6 +6,10 @@ reward of the TD3 batch recomputed by the discriminator. SB3's ``TD3.train()`` d
 TD3 step alone. Same 400-300 networks, batch 100, policy delay 2, one CPU thread,
 Kuka-Reach dimensions (42-dim observation, 3-dim action); buffers pre-filled with random
 transitions. The three are timed in turns, ``--repeats`` times, and medians reported.
+Each contestant's floating-point operations per update are counted (torch's
+``FlopCounterMode``: matrix products) and turned into a rate, next to the rate of one
+plain matrix product of the critics' middle-layer shape and of a large one: the ceiling
+the updates run against.
 
     python benchmarks/bench_update_speed.py [--updates 200] [--repeats 7]
 Needs requirements/bench.txt (stable-baselines3).
@@ -21,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch.utils.flop_counter import FlopCounterMode
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report import markdown_table, write_section  # noqa: E402
@@ -75,6 +80,18 @@ def sb3_model(rng: np.random.Generator, fill: int):
     return model
 
 
+def gemm_gflops(m: int, k: int, n: int, seconds: float = 0.5) -> float:
+    """GFLOP/s of ``(m, k) @ (k, n)`` products run back to back for about ``seconds``."""
+    a, b = torch.randn(m, k), torch.randn(k, n)
+    for _ in range(3):
+        a @ b
+    calls, start = 0, time.perf_counter()
+    while (elapsed := time.perf_counter() - start) < seconds:
+        a @ b
+        calls += 1
+    return 2.0 * m * k * n * calls / elapsed / 1e9
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--updates", type=int, default=200, help="updates per timed block")
@@ -98,8 +115,11 @@ def main() -> None:
         else:
             c.train(gradient_steps=n, batch_size=100)
 
-    for name in contestants:  # warm-up
-        run(name, 20)
+    flops = {}
+    for name in contestants:  # warm-up, counting floating-point operations (an even count: half with the actor)
+        with FlopCounterMode(display=False) as counter:
+            run(name, 20)
+        flops[name] = counter.get_total_flops() / 20
     rates: dict[str, list[float]] = {name: [] for name in contestants}
     for _ in range(args.repeats):
         for name in contestants:
@@ -108,19 +128,33 @@ def main() -> None:
             rates[name].append(args.updates / (time.perf_counter() - start))
     medians = {name: statistics.median(r) for name, r in rates.items()}
     sb3 = medians["SB3 TD3.train()"]
-    rows = [[name, f"{m:.1f}", f"{min(rates[name]):.1f}-{max(rates[name]):.1f}", f"{m / sb3:.2f}x"]
-            for name, m in medians.items()]
+    gflops = {name: flops[name] * m / 1e9 for name, m in medians.items()}
+    rows = [[name, f"{m:.1f}", f"{min(rates[name]):.1f}-{max(rates[name]):.1f}", f"{m / sb3:.2f}x",
+             f"{flops[name] / 1e6:.1f}", f"{gflops[name]:.0f}"] for name, m in medians.items()]
+    gemm = {"100x400 @ 400x300": gemm_gflops(100, 400, 300), "300x100 @ 100x100": gemm_gflops(300, 100, 100),
+            "1024x1024 @ 1024x1024": gemm_gflops(1024, 1024, 1024)}
+    dac, td3 = "DAC full update (ours)", "TD3 update alone (ours)"
+    # The full update if its extra (discriminator) work ran at the TD3 step's rate:
+    at_td3_rate = gflops[td3] * 1e9 / flops[dac]
     body = (f"Command: `python benchmarks/bench_update_speed.py --updates {args.updates} --repeats {args.repeats}`; "
             f"torch {torch.__version__}, stable-baselines3 {stable_baselines3.__version__}, "
             f"{torch.get_num_threads()} thread, Python {platform.python_version()}.\n\n"
             "Actor and critics 400-300 ReLU, discriminator 100-100 tanh, batch 100 (discriminator: 100 policy + "
             "100 expert + 100 interpolates), policy delay 2, no actor warm-up, observation 42, action 3. Blocks of "
-            f"{args.updates} updates, timed in turns, {args.repeats} blocks each.\n\n"
-            + markdown_table(["", "updates/s (median)", "range", "vs SB3 train()"], rows)
-            + f"\n\nRatio full DAC update / SB3 TD3 train(): **{medians['DAC full update (ours)'] / sb3:.2f}x** "
-              "(goal: at least 1.0x).")
+            f"{args.updates} updates, timed in turns, {args.repeats} blocks each. MFLOP/update: counted by torch's "
+            "FlopCounterMode over 20 updates (matrix products only).\n\n"
+            + markdown_table(["", "updates/s (median)", "range", "vs SB3 train()", "MFLOP/update", "GFLOP/s"], rows)
+            + "\n\nOne matrix product alone, same thread: "
+            + ", ".join(f"{k} {v:.0f} GFLOP/s" for k, v in gemm.items())
+            + f".\n\nRatio full DAC update / SB3 TD3 train(): **{medians[dac] / sb3:.2f}x** (goal: at least 1.0x). "
+              f"The discriminator adds {flops[dac] / flops[td3] - 1:.0%} to the TD3 step's operations; run at the TD3 "
+              f"step's rate, the full update would make {at_td3_rate:.0f} updates/s, {at_td3_rate / sb3:.2f}x. It runs "
+              f"at {(flops[dac] - flops[td3]) / (1 / medians[dac] - 1 / medians[td3]) / 1e9:.0f} GFLOP/s instead, while "
+              f"a 300x100 @ 100x100 product alone runs at {gemm['300x100 @ 100x100']:.0f}: its time goes mostly to "
+              "the work between the products (element-wise operations, its optimiser step, sampling).")
     write_section("update_speed", "Update speed: full DAC update vs SB3 TD3 train()", body,
-                  {"updates": args.updates, "repeats": args.repeats, "rates": rates, "medians": medians})
+                  {"updates": args.updates, "repeats": args.repeats, "rates": rates, "medians": medians,
+                   "flops_per_update": flops, "gemm_gflops": gemm})
     print(body)
 
 
