@@ -8,8 +8,8 @@ Kuka-Reach dimensions (42-dim observation, 3-dim action); buffers pre-filled wit
 transitions. The three are timed in turns, ``--repeats`` times, and medians reported.
 Each contestant's floating-point operations per update are counted (torch's
 ``FlopCounterMode``: matrix products) and turned into a rate, next to the rate of one
-plain matrix product of the critics' middle-layer shape and of a large one: the ceiling
-the updates run against.
+plain matrix product of the critics' and of the discriminator's middle-layer shapes and
+of a large one: the ceiling the updates run against.
 
     python benchmarks/bench_update_speed.py [--updates 200] [--repeats 7]
 Needs requirements/bench.txt (stable-baselines3).
@@ -136,6 +136,8 @@ def main() -> None:
     dac, td3 = "DAC full update (ours)", "TD3 update alone (ours)"
     # The full update if its extra (discriminator) work ran at the TD3 step's rate:
     at_td3_rate = gflops[td3] * 1e9 / flops[dac]
+    extra_flops, extra_seconds = flops[dac] - flops[td3], 1 / medians[dac] - 1 / medians[td3]
+    disc_gemm = gemm["300x100 @ 100x100"]
     body = (f"Command: `python benchmarks/bench_update_speed.py --updates {args.updates} --repeats {args.repeats}`; "
             f"torch {torch.__version__}, stable-baselines3 {stable_baselines3.__version__}, "
             f"{torch.get_num_threads()} thread, Python {platform.python_version()}.\n\n"
@@ -149,9 +151,10 @@ def main() -> None:
             + f".\n\nRatio full DAC update / SB3 TD3 train(): **{medians[dac] / sb3:.2f}x** (goal: at least 1.0x). "
               f"The discriminator adds {flops[dac] / flops[td3] - 1:.0%} to the TD3 step's operations; run at the TD3 "
               f"step's rate, the full update would make {at_td3_rate:.0f} updates/s, {at_td3_rate / sb3:.2f}x. It runs "
-              f"at {(flops[dac] - flops[td3]) / (1 / medians[dac] - 1 / medians[td3]) / 1e9:.0f} GFLOP/s instead, while "
-              f"a 300x100 @ 100x100 product alone runs at {gemm['300x100 @ 100x100']:.0f}: its time goes mostly to "
-              "the work between the products (element-wise operations, its optimiser step, sampling).")
+              f"at {extra_flops / extra_seconds / 1e9:.0f} GFLOP/s instead: at the {disc_gemm:.0f} GFLOP/s of a "
+              f"300x100 @ 100x100 product alone its products would take {extra_flops / disc_gemm / 1e6:.2f} ms of its "
+              f"{extra_seconds * 1e3:.2f} ms per update, and the rest goes to the work between them (element-wise "
+              "operations, its optimiser step, sampling).")
     write_section("update_speed", "Update speed: full DAC update vs SB3 TD3 train()", body,
                   {"updates": args.updates, "repeats": args.repeats, "rates": rates, "medians": medians,
                    "flops_per_update": flops, "gemm_gflops": gemm})
