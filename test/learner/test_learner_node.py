@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 import time
 
 import numpy as np
@@ -25,24 +26,31 @@ def wait_exit(proc, timeout: float) -> int:
 def test_train_then_resume_then_deploy(node_process, ros_client, tmp_path):
     import torch
     from geometry_msgs.msg import TwistStamped
-    from rclpy.qos import QoSProfile, QoSReliabilityPolicy
+    from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 
     from dac_msgs.msg import TrainingStatus, Transition
 
     from dac_ros.core.agent import DACAgent
 
     run_dir = tmp_path / "run"
-    sim = node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", "__ns:=/s0")
     statuses = []
     ros_client.node.create_subscription(TrainingStatus, "/training_status", statuses.append,
-                                        QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE))
+                                        QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE,
+                                                   durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
+    # The learner comes up first and waits for its simulator, reporting its status meanwhile.
     learner = node_process("dac_ros", "dac_learner", "--ros-args", "-p", "sim_namespaces:=['/s0']",
                            "-p", f"run_dir:={run_dir}", "-p", "total_steps:=300", *TRAIN)
+    assert ros_client.spin_until(lambda: len(statuses) > 0, timeout=120), learner.log()[-4000:]
+    assert statuses[-1].env_steps == 0 and math.isnan(statuses[-1].eval_success_rate)
+    sim = node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", "__ns:=/s0")
     deadline = time.monotonic() + 240
     while learner.alive() and time.monotonic() < deadline:
         ros_client.spin_for(0.2)
+    ros_client.spin_for(0.3)
     assert wait_exit(learner, 1) == 0, learner.log()[-4000:]
-    assert statuses and statuses[-1].env_steps > 0
+    # The last status is the final one, published (and acknowledged) before the node exits.
+    assert statuses[-1].env_steps == 300 and statuses[-1].eval_env_steps == 300
+    assert statuses[-1].gradient_updates > 0 and 0.0 <= statuses[-1].eval_success_rate <= 1.0
 
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     evals = [r for r in rows if r["kind"] == "eval"]

@@ -12,7 +12,8 @@ replay buffer) it uses:
 and for the whole learner:
     ``demonstrations``        dac_msgs/Transition in: live demonstrations (e.g.
                               ``ros2 bag play`` of a recorded bag) added to the expert buffer
-    ``training_status``       dac_msgs/TrainingStatus out (2 Hz)
+    ``training_status``       dac_msgs/TrainingStatus out (2 Hz and once more at the end; latched:
+                              a subscriber that joins late gets the latest at once)
     ``~/pause``               std_srvs/SetBool (deploy: true = hold still)
 
 mode ``train``: the logic of dac_ros.learner.OnlineLearner (the in-process
@@ -38,7 +39,8 @@ from pathlib import Path
 
 import numpy as np
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, QoSReliabilityPolicy
+from rclpy.duration import Duration
+from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 
 from dac_ros.learner import Command, OnlineConfig, OnlineLearner, RejectedTransition, Reset
 from dac_ros.node_runner import run_node
@@ -78,6 +80,10 @@ AGENT_DEFAULTS = AgentConfig(subsampling=1)
 PARAMS += dataclass_params("agent", AGENT_DEFAULTS, skip=("reward", "absorbing", "discriminator.kind"))
 
 RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+#: The status is state, not a stream: the latest one is kept for subscribers that join later.
+LATCHED = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
+                     durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+FINAL_STATUS_ACK_TIMEOUT_S = 2.0
 RESET_TIMEOUT_S = 5.0
 TRANSITIONS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
 
@@ -106,7 +112,7 @@ class DacLearner(Node):
             self.create_subscription(Transition, f"{ns}/transition",
                                      lambda msg, ns=ns: self.on_transition(ns, msg), TRANSITIONS)
         self.create_subscription(Transition, "demonstrations", self.on_demonstration, TRANSITIONS)
-        self.status_pub = self.create_publisher(TrainingStatus, "training_status", RELIABLE)
+        self.status_pub = self.create_publisher(TrainingStatus, "training_status", LATCHED)
         self.paused = False
         self.create_service(SetBool, "~/pause", self.srv_pause)
         self.live_demos: dict[int, list] = {}
@@ -265,6 +271,8 @@ class DacLearner(Node):
         if self.learner.finished:
             self.save()
             self.get_logger().info(f"done: {self.agent.env_steps} env steps; run directory {self.run_path}")
+            self.publish_status()  # the final numbers reach every subscriber before the node goes
+            self.status_pub.wait_for_all_acked(Duration(seconds=FINAL_STATUS_ACK_TIMEOUT_S))
             raise SystemExit(0)
 
     def save(self) -> None:
