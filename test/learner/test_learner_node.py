@@ -42,7 +42,7 @@ def test_train_then_resume_then_deploy(node_process, ros_client, tmp_path):
                            "-p", f"run_dir:={run_dir}", "-p", "total_steps:=300", *TRAIN)
     assert ros_client.spin_until(lambda: len(statuses) > 0, timeout=120), learner.log()[-4000:]
     assert statuses[-1].env_steps == 0 and math.isnan(statuses[-1].eval_success_rate)
-    sim = node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", "__ns:=/s0")
+    node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", "__ns:=/s0")
     deadline = time.monotonic() + 240
     while learner.alive() and time.monotonic() < deadline:
         ros_client.spin_for(0.2)

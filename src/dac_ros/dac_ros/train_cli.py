@@ -28,8 +28,10 @@ TOY_TASK = "point-reach"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from dac_ros.core.config import VARIANT_HELP
+    from dac_ros.core.config import VARIANT_HELP, AgentConfig
 
+    agent = AgentConfig()  # the flags' defaults are the agent's (the paper's settings)
+    td3, disc = agent.td3, agent.discriminator
     p = argparse.ArgumentParser(prog="dac_train", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     task = p.add_argument_group("task and demonstrations")
@@ -59,18 +61,19 @@ def build_parser() -> argparse.ArgumentParser:
     algo.add_argument("--critic-layer-norm", action="store_true",
                       help="layer normalisation before every hidden ReLU of the critics (bounds Q's "
                            "extrapolation; off in the paper)")
-    algo.add_argument("--gamma", type=float, default=0.99,
-                      help="discount factor (paper: 0.99; Kuka-PushNext learns with 0.95, see the benchmark report)")
+    algo.add_argument("--gamma", type=float, default=td3.gamma,
+                      help=f"discount factor (paper: {td3.gamma}; Kuka-PushNext learns with 0.95, see the benchmark report)")
     algo.add_argument("--normalize-obs", action="store_true",
                       help="standardise observations with the expert's statistics")
-    algo.add_argument("--schedule", choices=["episode", "step"], default="episode",
+    algo.add_argument("--schedule", choices=["episode", "step"], default=agent.schedule,
                       help="updates after each episode (paper) or per environment step")
-    algo.add_argument("--updates-per-step", type=float, default=1.0, help="updates per env step (--schedule step)")
-    algo.add_argument("--start-steps", type=int, default=1000, help="random-action warm-up steps")
-    algo.add_argument("--disc-lr", type=float, default=1e-3, help="discriminator learning rate")
-    algo.add_argument("--disc-hidden", default="100,100", help="discriminator hidden sizes, comma separated")
-    algo.add_argument("--gradient-penalty", type=float, default=10.0, help="gradient-penalty weight lambda")
-    algo.add_argument("--hidden", default="400,300", help="actor and critic hidden sizes, comma separated")
+    algo.add_argument("--updates-per-step", type=float, default=agent.updates_per_step, help="updates per env step (--schedule step)")
+    algo.add_argument("--start-steps", type=int, default=agent.start_steps, help="random-action warm-up steps")
+    algo.add_argument("--disc-lr", type=float, default=disc.lr, help="discriminator learning rate")
+    algo.add_argument("--disc-hidden", default=",".join(map(str, disc.hidden)), help="discriminator hidden sizes, comma separated")
+    algo.add_argument("--gradient-penalty", type=float, default=disc.gradient_penalty,
+                      help="gradient-penalty weight lambda")
+    algo.add_argument("--hidden", default=",".join(map(str, td3.actor_hidden)), help="actor and critic hidden sizes, comma separated")
 
     run = p.add_argument_group("run")
     run.add_argument("--steps", type=int, default=None,
