@@ -76,6 +76,35 @@ def test_low_pass_filter_smooths_a_step():
     assert np.isclose(d[0], 0.01 * (1 - math.exp(-0.01 / 0.05)))
 
 
+@pytest.mark.parametrize("speed", [0.3, 1.0])
+def test_re_clutching_after_a_fast_repositioning_does_not_creep(speed):
+    # The hand sweeps at `speed` with the clutch released, stops, and the clutch is pressed
+    # while it is held still: nothing may move, although the filtered position still lags.
+    m = mapper(smoothing_tau=0.02, deadband=0.0)
+    dt, x = 1 / 90, 0.0
+    for i in range(30):
+        m.add_pose(i * dt, [x, 0.0, 0.0], UNIT_Q)
+        m.tick(i * dt)
+        x += speed * dt
+    x -= speed * dt  # the last sample is where the hand stops
+    m.set_clutch(True)
+    total = np.zeros(3)
+    for i in range(30, 90):
+        m.add_pose(i * dt, [x, 0.0, 0.0], UNIT_Q)
+        total += m.tick(i * dt)[0]
+    assert np.allclose(total, 0.0, atol=1e-12), total
+
+
+def test_rotation_convention_is_v_robot_equals_r_times_v_controller():
+    rpy = (0.3, -0.2, 1.1)
+    m = mapper(device_to_robot_rpy=rpy)
+    m.add_pose(0.0, [0.0, 0.0, 0.0], UNIT_Q)
+    m.set_clutch(True)
+    m.add_pose(0.01, [0.01, -0.02, 0.005], UNIT_Q)
+    d, _ = m.tick(0.02)
+    assert np.allclose(d, rotation_from_rpy(*rpy) @ [0.01, -0.02, 0.005])
+
+
 @pytest.mark.parametrize(("position", "quaternion", "reason"), [
     ([math.nan, 0, 0], UNIT_Q, Rejection.NON_FINITE),
     ([0, math.inf, 0], UNIT_Q, Rejection.NON_FINITE),

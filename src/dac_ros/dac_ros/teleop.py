@@ -5,11 +5,18 @@ tested without a ROS graph; the ``demo_recorder`` node feeds it messages.
 
 The mapping, at every control tick while the clutch is held::
 
-    d_robot = clip(scale * R_device_to_robot @ (p_filtered(now) - p_anchor), max_step)
+    d_robot = clip(scale * R(rpy) @ (p_filtered(now) - p_anchor), max_step)
 
 where ``p_filtered`` is the low-pass-filtered controller position and
-``p_anchor`` is the filtered position at the previous tick (or at the moment the
-clutch was pressed, or the stream resumed). Motion while the clutch is released
+``p_anchor`` is the filtered position at the previous tick (or the raw sample
+at the moment the clutch was pressed, or the stream resumed). Rotation
+convention: a vector measured in the controller's tracking frame maps to the
+robot base frame as ``v_robot = R(rpy) @ v_controller`` with
+``R(rpy) = Rz(yaw) @ Ry(pitch) @ Rx(roll)`` (fixed axes, roll first; rpy is
+``device_to_robot_rpy``), so yaw = +90 degrees turns controller +x into robot
++y. Pressing the clutch also resets the filter to the raw sample: the filtered
+position lags a fast repositioning, and anchoring on it would let the arm
+creep while the hand is held still. Motion while the clutch is released
 does not count (re-clutching lets an operator reposition the hand). Only the
 position drives the arm: the gripper's orientation is held pointing down by the
 simulator, so the controller's orientation is validated but not mapped.
@@ -90,7 +97,10 @@ class TeleopConfig:
 
 
 def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """Rotation matrix (3, 3) for fixed-axis roll (x), then pitch (y), then yaw (z): R = Rz @ Ry @ Rx."""
+    """Rotation matrix (3, 3) for fixed-axis roll (x), then pitch (y), then yaw (z): R = Rz @ Ry @ Rx.
+
+    Maps controller-frame vectors to the robot frame: ``v_robot = R @ v_controller``.
+    """
     cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
     rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
     ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
@@ -176,8 +186,11 @@ class TeleopMapper:
 
     def set_clutch(self, held: bool) -> None:
         """Clutch pressed (True) or released (False). Motion counts from the moment it is pressed."""
-        if held and not self._clutch:
-            self._anchor = None if self._filtered is None else self._filtered.copy()
+        if held and not self._clutch and self._last_raw is not None:
+            # Anchor at the raw sample, not the filtered one, which may still lag a fast
+            # repositioning: the arm must not move while the hand is held still.
+            self._filtered = self._last_raw.copy()
+            self._anchor = self._filtered.copy()
         self._clutch = bool(held)
 
     def is_stale(self, now: float) -> bool:
