@@ -1,62 +1,15 @@
-"""Episode bags: writing, atomic completion, reading back, and the dac_bag tool."""
+"""Episode bags: writing (rosbag2 Jazzy's layout and metadata), atomic completion, reading back, the dac_bag tool."""
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
-from dac_kuka_sim.layout import LAYOUT_VERSION
-
+from bags.bag_samples import (OBS_DIM, RECORDER_METADATA, plain_rosbags_bag, summary_cdr, transition_cdr,
+                              write_episode)
 from dac_ros import bag_cli
-from dac_ros.bags import (BagError, EpisodeBagWriter, find_bags, load_demonstrations, next_episode_index, read_bag,
-                          read_episodes, safe_name, typestore)
-
-OBS_DIM = 5
-
-
-def transition_cdr(episode_id: int, step: int, obs: np.ndarray, action: np.ndarray, nxt: np.ndarray,
-                   terminated: bool, truncated: bool, task: str = "KukaReach-v0") -> bytes:
-    ts = typestore()
-    T = ts.types
-    header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=step, nanosec=0), frame_id="world")
-    msg = T["dac_msgs/msg/Transition"](
-        header=header, episode_id=episode_id, step=step, task=task,
-        observation=obs.astype(np.float32), action=action.astype(np.float32), next_observation=nxt.astype(np.float32),
-        reward=float(terminated), terminated=terminated, truncated=truncated)
-    return bytes(ts.serialize_cdr(msg, "dac_msgs/msg/Transition"))
-
-
-def summary_cdr(episode_id: int, length: int, success: bool, target: int) -> bytes:
-    ts = typestore()
-    T = ts.types
-    header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id="")
-    msg = T["dac_msgs/msg/EpisodeSummary"](header=header, episode_id=episode_id, task="KukaReach-v0", target=target,
-                                           length=length, success=success, episode_return=float(success),
-                                           evaluation=False)
-    return bytes(ts.serialize_cdr(msg, "dac_msgs/msg/EpisodeSummary"))
-
-
-RECORDER_METADATA = {"operator": "alice", "task": "KukaReach-v0", "observation_layout": str(LAYOUT_VERSION)}
-
-
-def write_episode(path: Path, episode_id: int, length: int, terminated: bool, storage: str = "mcap",
-                  rng: np.random.Generator | None = None, target: int = 1, with_summary: bool = True,
-                  metadata: dict | None = None):
-    rng = rng or np.random.default_rng(episode_id)
-    obs = rng.normal(size=(length + 1, OBS_DIM)).astype(np.float32)
-    actions = rng.uniform(-1, 1, size=(length, 3)).astype(np.float32)
-    writer = EpisodeBagWriter(path, storage=storage)
-    for t in range(length):
-        last = t == length - 1
-        writer.write("/sim/transition", "dac_msgs/msg/Transition", (t + 1) * 100_000_000,
-                     transition_cdr(episode_id, t, obs[t], actions[t], obs[t + 1], last and terminated,
-                                    last and not terminated))
-    if with_summary:
-        writer.write("/sim/episode_summary", "dac_msgs/msg/EpisodeSummary", (length + 1) * 100_000_000,
-                     summary_cdr(episode_id, length, terminated, target))
-    writer.close(RECORDER_METADATA if metadata is None else metadata)
-    return obs, actions
+from dac_ros.bags import (BagError, EpisodeBagWriter, TopicQos, check_files, dac_msgs_definitions, find_bags,
+                          load_demonstrations, next_episode_index, read_bag, read_episodes, safe_name)
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
@@ -117,20 +70,6 @@ def test_episode_with_missing_steps_is_incomplete(tmp_path):
     assert contents.episodes == [] and contents.incomplete_episodes == 1
 
 
-def plain_rosbags_bag(path: Path) -> Path:
-    """A bag written with rosbags' own Writer, holding only standard messages."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
-
-    ts = get_typestore(Stores.ROS2_JAZZY)
-    Bool = ts.types["std_msgs/msg/Bool"]
-    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        conn = writer.add_connection("/clutch", "std_msgs/msg/Bool", typestore=ts)
-        for i in range(4):
-            writer.write(conn, i, ts.serialize_cdr(Bool(data=bool(i % 2)), "std_msgs/msg/Bool"))
-    return path
-
-
 def test_tools_on_a_plain_bag_of_standard_messages(tmp_path, capsys):
     bag = plain_rosbags_bag(tmp_path / "plain")
     assert bag_cli.main(["info", str(bag)]) == 0
@@ -188,3 +127,94 @@ def test_recorder_bags_of_another_observation_layout_are_refused_for_training(tm
     assert len(read_bag(tmp_path / "old" / "episode_000000").episodes) == 1       # still readable for inspection
     write_episode(tmp_path / "plain" / "episode_000000", 0, 5, terminated=True, metadata={})  # not a recorder bag
     assert len(load_demonstrations(tmp_path / "plain", "KukaReach-v0")) == 1
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_finished_bag_has_rosbag2_jazzy_layout_and_metadata(tmp_path, storage):
+    bag = tmp_path / "episode_000004"
+    write_episode(bag, 4, 6, terminated=True, storage=storage)
+    data_name = f"episode_000004_0.{'mcap' if storage == 'mcap' else 'db3'}"
+    expected_files = {"metadata.yaml", data_name} | ({data_name + ".sha256"} if storage == "sqlite3" else set())
+    assert {p.name for p in bag.iterdir()} == expected_files
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["version"] == 9 and info["ros_distro"] == "jazzy" and info["storage_identifier"] == storage
+    assert info["relative_file_paths"] == [data_name] and [f["path"] for f in info["files"]] == [data_name]
+    assert info["message_count"] == 7 and info["custom_data"] == RECORDER_METADATA
+    topics = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
+    assert topics["/sim/transition"]["message_count"] == 6
+    [qos] = topics["/sim/transition"]["topic_metadata"]["offered_qos_profiles"]
+    assert qos["reliability"] == "reliable" and qos["durability"] == "volatile" and qos["history"] == "keep_last"
+    assert qos["deadline"] == {"sec": 9223372036, "nsec": 854775807}
+    assert topics["/sim/transition"]["topic_metadata"]["type_description_hash"].startswith("RIHS01_")
+    # The data file holds the same bag information, as rosbag2's storage plugins store it.
+    [check] = check_files(bag)
+    assert check.embedded_metadata == info
+    if storage == "sqlite3":
+        import sqlite3
+
+        with sqlite3.connect(bag / data_name) as db:
+            assert db.execute("SELECT schema_version, ros_distro FROM schema").fetchall() == [(4, "jazzy")]
+
+
+def test_offered_qos_is_stored_per_topic_and_read_back_by_rosbags(tmp_path):
+    from rosbags.highlevel import AnyReader
+    from rosbags.interfaces import QosDurability, QosReliability
+
+    from dac_ros.bags import typestore
+
+    writer = EpisodeBagWriter(tmp_path / "b")
+    pose_qos = TopicQos(reliability="best_effort", depth=100)
+    writer.write("/controller_pose", "std_msgs/msg/Bool", 1, b"\x00\x01\x00\x00\x01", qos=pose_qos)
+    writer.write("/controller_pose", "std_msgs/msg/Bool", 2, b"\x00\x01\x00\x00\x00", qos=TopicQos())  # first wins
+    writer.write("/status", "std_msgs/msg/Bool", 3, b"\x00\x01\x00\x00\x01", qos=TopicQos(durability="transient_local"))
+    writer.close()
+    with AnyReader([tmp_path / "b"], default_typestore=typestore()) as reader:
+        qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+    assert qos["/controller_pose"][0].reliability == QosReliability.BEST_EFFORT and qos["/controller_pose"][0].depth == 100
+    assert qos["/status"][0].durability == QosDurability.TRANSIENT_LOCAL
+
+
+def test_topic_qos_from_an_rclpy_profile():
+    from rclpy.duration import Duration
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    profile = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                         deadline=Duration(seconds=1, nanoseconds=500))
+    qos = TopicQos.from_profile(profile)
+    assert qos == TopicQos(reliability="best_effort", durability="transient_local", depth=5,
+                           deadline_ns=1_000_000_500)
+    assert qos.as_metadata()["deadline"] == {"sec": 1, "nsec": 500}
+    assert qos.as_metadata()["lifespan"] == {"sec": 9223372036, "nsec": 854775807}   # unset: infinite
+
+
+def test_an_operator_stopped_episode_is_complete_and_truncated(tmp_path):
+    def stopped(name, with_summary):
+        writer = EpisodeBagWriter(tmp_path / name)
+        for step in range(3):   # no step ends the episode: the operator stopped it
+            writer.write("/sim/transition", "dac_msgs/msg/Transition", step + 1,
+                         transition_cdr(0, step, np.zeros(OBS_DIM), np.zeros(3), np.zeros(OBS_DIM), False, False))
+        if with_summary:
+            writer.write("/sim/episode_summary", "dac_msgs/msg/EpisodeSummary", 9, summary_cdr(0, 3, False, 2))
+        writer.close()
+        return read_bag(tmp_path / name)
+
+    [episode] = stopped("with", True).episodes
+    assert episode.truncated and not episode.terminated and not episode.success and episode.target == 2
+    assert stopped("without", False).incomplete_episodes == 1
+
+
+def test_interfaces_come_from_the_installed_package_only(monkeypatch, tmp_path):
+    from ament_index_python import packages
+
+    assert set(dac_msgs_definitions()) >= {"dac_msgs/msg/Transition", "dac_msgs/msg/EpisodeSummary"}
+
+    def not_installed(name):
+        raise packages.PackageNotFoundError(name)
+
+    monkeypatch.setattr(packages, "get_package_share_directory", not_installed)
+    with pytest.raises(BagError, match="dac_msgs is not installed") as error:
+        dac_msgs_definitions()      # the source tree next to dac_ros is not a fallback
+    assert "\n" not in str(error.value)
+    monkeypatch.setattr(packages, "get_package_share_directory", lambda name: str(tmp_path))
+    with pytest.raises(BagError, match="no .msg files"):
+        dac_msgs_definitions()
