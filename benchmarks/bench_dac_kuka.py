@@ -30,7 +30,7 @@ from report import RESULTS, markdown_table, remove_section, write_section  # noq
 from dac_ros.core import AgentConfig, BCAgent, DACAgent, DiscriminatorConfig, TD3Config, variant  # noqa: E402
 from dac_ros.core.training import LoopConfig, TrainingLoop, train_bc  # noqa: E402
 from dac_ros.plotting import plot_seed_curves  # noqa: E402
-from dac_ros.train_cli import load_demonstrations, make_env  # noqa: E402
+from dac_ros.tasks import load_demonstrations, make_env, train_seed  # noqa: E402
 
 PAPER_GAMMA = TD3Config().gamma
 SCALE_KEYS = ["logit_spread", "expert_logit", "policy_logit", "absorbing_reward", "absorbing_q", "q", "reward"]
@@ -192,7 +192,7 @@ def main() -> None:
         demos = load_demonstrations(args.task, "scripted", args.demos, args.demo_noise, seed, {})
         for name in args.variants:
             start = time.perf_counter()
-            out = run(name, args.task, seed, demos, cfg.__class__(**{**cfg.__dict__, "train_seed": seed * 100_003}),
+            out = run(name, args.task, seed, demos, cfg.__class__(**{**cfg.__dict__, "train_seed": train_seed(seed)}),
                       base)
             out["seconds"] = time.perf_counter() - start
             out["seed"] = seed

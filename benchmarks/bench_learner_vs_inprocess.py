@@ -29,11 +29,10 @@ from bench_recorder import synthetic_episodes  # noqa: E402
 from node_processes import ros2run, stop  # noqa: E402
 from report import markdown_table, write_section  # noqa: E402
 
-from dac_ros.bags import load_demonstrations  # noqa: E402
 from dac_ros.core import AgentConfig, DACAgent, variant  # noqa: E402
 from dac_ros.core.training import LoopConfig, TrainingLoop, first_step_reaching  # noqa: E402
 from dac_ros.plotting import plot_seed_curves  # noqa: E402
-from dac_ros.train_cli import make_env  # noqa: E402
+from dac_ros.tasks import load_demonstrations, make_env, train_seed  # noqa: E402
 
 TASK = "KukaReach-v0"
 
@@ -46,7 +45,7 @@ def first_time_reaching(evals: list[dict], start: float, threshold: float = 0.9)
 
 
 def in_process(session: Path, seed: int, loop: LoopConfig) -> dict:
-    demos = load_demonstrations([session], TASK)
+    demos = load_demonstrations(TASK, [session])
     env, eval_env = make_env(TASK, {}), make_env(TASK, {})
     start = time.time()
     agent = DACAgent(env.observation_space.shape[0], env.action_space.shape[0],
@@ -95,7 +94,7 @@ def main() -> None:
         session = tmp / "synthetic"
         results = {"in-process": [], "ROS": []}
         for seed in range(args.seeds):
-            loop = LoopConfig(**loop_args, train_seed=seed * 100_003)
+            loop = LoopConfig(**loop_args, train_seed=train_seed(seed))
             for name, fn in (("in-process", lambda: in_process(session, seed, loop)),
                              ("ROS", lambda: over_ros(session, seed, loop, tmp))):
                 out = fn()

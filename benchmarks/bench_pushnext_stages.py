@@ -45,6 +45,7 @@ from dac_ros.core import AgentConfig, DACAgent, TD3Config, variant  # noqa: E402
 from dac_ros.core.episodes import Episode  # noqa: E402
 from dac_ros.core.training import LoopConfig, TrainingLoop  # noqa: E402
 from dac_ros.plotting import plot_seed_curves  # noqa: E402
+from dac_ros.tasks import train_seed  # noqa: E402
 
 #: approach stage: success once the tool point is this close to the push's start (metres).
 APPROACH_TOLERANCE = 0.015
@@ -136,7 +137,7 @@ def run(stage: str, layout: int, algo: str, seed: int, args: argparse.Namespace)
     config = variant(algo, AgentConfig(subsampling=1, td3=TD3Config(gamma=args.gamma)))
     agent = DACAgent(env.dim, env.action_space.shape[0], config, demos, seed=seed)
     loop = LoopConfig(total_steps=args.steps, eval_every=args.eval_every, dense_eval_until=0,
-                      eval_episodes=args.eval_episodes, train_seed=seed * 100_003)
+                      eval_episodes=args.eval_episodes, train_seed=train_seed(seed))
 
     def progress(row: dict[str, Any]) -> None:
         print(f"  {stage} layout {layout} {algo} seed {seed}: {row['env_steps']} env steps, "

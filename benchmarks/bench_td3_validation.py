@@ -28,7 +28,7 @@ from dac_ros.core import AgentConfig, DACAgent, TD3Config, variant  # noqa: E402
 from dac_ros.core.evaluation import evaluate  # noqa: E402
 from dac_ros.core.training import LoopConfig, TrainingLoop  # noqa: E402
 from dac_ros.plotting import plot_seed_curves  # noqa: E402
-from dac_ros.train_cli import make_env  # noqa: E402
+from dac_ros.tasks import make_env, train_seed  # noqa: E402
 
 KNOWN = {
     "Pendulum-v1": "about -150 (SB3 rl-zoo TD3: -154 at 20k steps); an earlier TD3 here: -143 after 10k steps",
@@ -45,7 +45,7 @@ def run_ours(task: str, seed: int, steps: int, eval_every: int, episodes: int) -
     agent = DACAgent(env.observation_space.shape[0], env.action_space.shape[0], config, seed=seed)
     loop = TrainingLoop(agent, env, eval_env, LoopConfig(total_steps=steps, eval_every=eval_every, dense_eval_until=0,
                                                          eval_episodes=episodes, eval_seed=EVAL_SEED,
-                                                         train_seed=seed * 100_003))
+                                                         train_seed=train_seed(seed)))
     return [(r["env_steps"], r["mean_return"]) for r in loop.run()]
 
 

@@ -58,7 +58,7 @@ def train(args: argparse.Namespace) -> int:
     from dac_ros.core.agent import DACAgent
     from dac_ros.core.training import LoopConfig, TrainingLoop
     from dac_ros.run_dir import Run
-    from dac_ros.train_cli import make_env
+    from dac_ros.tasks import make_env, train_seed
 
     torch.set_num_threads(1)
     run = Run(run_dir(args.task, args.seed))
@@ -71,17 +71,15 @@ def train(args: argparse.Namespace) -> int:
     else:
         agent = DACAgent(env.observation_space.shape[0], env.action_space.shape[0], expert_config(), None,
                          args.seed)
-        (run.path / "config.json").write_text(json.dumps(
-            {"task": args.task, "seed": args.seed, "agent": agent.config.to_dict()}, indent=2) + "\n")
+        run.write_settings({"task": args.task, "seed": args.seed, "agent": agent.config.to_dict()})
     loop_cfg = LoopConfig(total_steps=args.steps, eval_every=10_000, dense_eval_until=0, eval_episodes=10,
-                          train_seed=args.seed * 100_003)
+                          train_seed=train_seed(args.seed))
     next_checkpoint = [(agent.env_steps // args.checkpoint_every + 1) * args.checkpoint_every]
     start = time.time()
 
     def on_episode(row: dict) -> None:
         if agent.env_steps >= next_checkpoint[0]:
             run.save(agent)
-            run.log("checkpoint", {"env_steps": agent.env_steps})
             next_checkpoint[0] += args.checkpoint_every
 
     def on_eval(row: dict) -> None:
@@ -102,7 +100,6 @@ def train(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         agent.end_episode()
         run.save(agent)
-        run.log("checkpoint", {"env_steps": agent.env_steps})
     return 0
 
 
@@ -127,7 +124,7 @@ def export(args: argparse.Namespace) -> int:
 
     from dac_ros.core.agent import DACAgent
     from dac_ros.core.evaluation import evaluate, random_policy
-    from dac_ros.train_cli import make_env
+    from dac_ros.tasks import make_env
 
     path = run_dir(args.task, args.seed)
     checkpoint = path / "checkpoints" / "best.pt"

@@ -10,6 +10,7 @@ from dac_ros.core.config import AgentConfig, TD3Config, variant
 from dac_ros.core.toy import PointReach, point_reach_demonstrations
 from dac_ros.core.training import LoopConfig, TrainingLoop
 from dac_ros.learner import Command, OnlineConfig, OnlineLearner, RejectedTransition, Reset
+from dac_ros.liveness import LivenessConfig
 
 LOOP = LoopConfig(total_steps=600, eval_every=200, dense_eval_every=100, dense_eval_until=300, eval_episodes=4,
                   eval_seed=1000, train_seed=7)
@@ -113,13 +114,15 @@ def test_updates_wait_for_evaluation_and_simulators_wait_for_the_backlog():
     assert learner.run_updates(10) == {} and agent.pending_updates == 5
 
 
-@pytest.mark.parametrize("case", ["length", "nan", "episode", "step", "sim", "action"])
-def test_bad_transitions_are_rejected_and_never_stored(case):
+def started_learner(**liveness):
+    """A learner training on simulator "a" (no initial evaluation), its first command sent."""
     agent = small_agent()
     loop = LoopConfig(total_steps=600, eval_episodes=1, eval_seed=0, train_seed=0, dense_eval_every=0,
                       eval_every=10_000)
-    learner = OnlineLearner(agent, ["a"], PointReach.obs_dim, PointReach.act_dim, OnlineConfig(loop=loop))
+    learner = OnlineLearner(agent, ["a"], PointReach.obs_dim, PointReach.act_dim,
+                            OnlineConfig(loop=loop, liveness=LivenessConfig(**liveness)))
     learner.next_eval = 10_000  # skip the initial evaluation: train at once
+    learner.tick(0.0)
     [reset] = learner.start()
     assert not reset.evaluation
     env = PointReach()
@@ -128,14 +131,65 @@ def test_bad_transitions_are_rejected_and_never_stored(case):
     nxt, r, term, trunc, _ = env.step(cmd.action)
     args = dict(sim_name="a", episode_id=3, step=0, observation=obs, action=cmd.action, next_observation=nxt,
                 terminated=term, truncated=trunc, reward=r)
+    return learner, agent, cmd, args
+
+
+@pytest.mark.parametrize("case, reason", [("length", "shape"), ("nan", "non_finite"), ("episode", "episode_id"),
+                                          ("sim", "unknown_sim"), ("action", "action_range"),
+                                          ("reward", "non_finite")])
+def test_bad_transitions_are_rejected_and_never_stored(case, reason):
+    learner, agent, _, args = started_learner()
     bad = {"length": dict(observation=np.zeros(3)), "nan": dict(next_observation=np.full(4, np.nan)),
-           "episode": dict(episode_id=99), "step": dict(step=5), "sim": dict(sim_name="z"),
-           "action": dict(action=np.array([3.0, 0.0]))}[case]
-    with pytest.raises(RejectedTransition):
+           "episode": dict(episode_id=99, step=1), "sim": dict(sim_name="z"),
+           "action": dict(action=np.array([3.0, 0.0])), "reward": dict(reward=float("inf"))}[case]
+    with pytest.raises(RejectedTransition) as caught:
         learner.on_transition(**{**args, **bad})
+    assert caught.value.reason == reason
+    assert learner.rejected == {reason: 1}
     assert len(agent.replay) == 0 and agent.env_steps == 0
     learner.on_transition(**args)  # the good one is still accepted afterwards
     assert agent.env_steps == 1
+
+
+@pytest.mark.parametrize("case, reason", [("gap", "lost_step"), ("new_episode", "restarted"),
+                                          ("step_zero_again", "restarted")])
+def test_an_episode_that_cannot_go_on_is_aborted_and_the_simulator_reset(case, reason):
+    learner, agent, _, args = started_learner()
+    learner.on_transition(**args)                     # step 0 accepted
+    episodes_before = agent.episodes
+    step = {"gap": dict(step=2), "new_episode": dict(episode_id=0, step=0), "step_zero_again": dict(step=0)}[case]
+    outputs = learner.on_transition(**{**args, **step})
+    assert learner.aborted == {reason: 1}
+    assert [type(o).__name__ for o in outputs] == ["Warning", "Reset"]  # never merged into the old episode
+    assert agent.env_steps == 1 and agent.episodes == episodes_before + 1  # the steps so far kept, episode cut
+    with pytest.raises(RejectedTransition):            # the old episode takes no more steps
+        learner.on_transition(**{**args, "step": 1})
+
+
+def test_a_lost_command_is_sent_again_then_the_episode_aborted():
+    learner, agent, cmd, _ = started_learner(step_timeout=1.0, step_retries=2, peer_timeout=100.0)
+    assert learner.tick(0.5) == []                                   # within the timeout: nothing
+    for t in (1.6, 2.7):
+        warning, again = learner.tick(t)
+        assert "no transition for step 0" in warning.text
+        assert isinstance(again, Command) and np.array_equal(again.action, cmd.action)
+    outputs = learner.tick(3.8)                                      # retries used up
+    assert [type(o).__name__ for o in outputs] == ["Warning", "Reset"] and learner.aborted == {"no_step": 1}
+
+
+def test_an_unanswered_reset_is_asked_again_and_a_silent_simulator_ends_the_run():
+    from dac_ros.liveness import PeerGone
+
+    agent = small_agent()
+    learner = OnlineLearner(agent, ["a"], PointReach.obs_dim, PointReach.act_dim,
+                            OnlineConfig(loop=LOOP, liveness=LivenessConfig(reply_timeout=2.0, peer_timeout=10.0)))
+    learner.tick(0.0)
+    [first] = learner.start()
+    assert learner.tick(1.0) == []
+    warning, again = learner.tick(2.5)
+    assert "no answer from reset_episode" in warning.text and again == first
+    with pytest.raises(PeerGone, match="sent nothing for 11 s"):
+        learner.tick(11.0)
 
 
 def test_live_demonstrations_grow_the_expert_buffer():

@@ -17,16 +17,29 @@ count no environment steps. Updates are booked by the agent's own schedule
 :meth:`OnlineLearner.run_updates`; while more than ``max_update_lag`` are
 owed, simulators wait (the control loop never runs ahead of learning by more
 than that).
+
+Liveness (:mod:`dac_ros.liveness`): :meth:`OnlineLearner.tick` is called with the time
+now and then: a simulator that owes a transition for ``step_timeout`` gets its command
+again (a lost command); a step that arrives after a gap (a lost transition), a
+simulator whose episode restarted under it, or ``step_retries`` unanswered re-sends
+abort the episode (a training episode is cut there, as by a time limit; an evaluation
+episode is run again with the same seed) and reset the simulator; an unanswered reset
+is asked again after ``reply_timeout``; a simulator silent for ``peer_timeout`` raises
+:class:`~dac_ros.liveness.PeerGone`. Lockstep training never waits forever.
 """
 from __future__ import annotations
 
-import math
+from collections import Counter
 from dataclasses import dataclass, field
+from enum import Enum
 from typing import Any
 
 import numpy as np
 
+from dac_ros.core.config import VARIANTS, documented, non_empty, non_negative, one_of, positive
 from dac_ros.core.training import LoopConfig, next_eval_step
+from dac_ros.liveness import LivenessConfig, PeerGone
+from dac_ros.transitions import Rejected, as_vector, checked_step
 
 
 @dataclass(frozen=True)
@@ -46,7 +59,15 @@ class Command:
     action: np.ndarray
 
 
-Output = Reset | Command
+@dataclass(frozen=True)
+class Warning:  # noqa: A001 - a log line for the node, not Python's warnings
+    """Something the user should hear about (the node logs it, throttled per ``key``)."""
+
+    key: str
+    text: str
+
+
+Output = Reset | Command | Warning
 
 
 @dataclass
@@ -58,21 +79,33 @@ class OnlineConfig:
     """Simulators wait while more than this many updates are owed (0: strictly alternate like in-process)."""
     max_steps_per_episode: int = 10_000
     """A sanity bound: a training episode longer than this is a simulator without a time limit."""
+    liveness: LivenessConfig = field(default_factory=LivenessConfig)
+
+
+class Phase(Enum):
+    IDLE = "idle"              # between episodes
+    RESETTING = "resetting"    # a reset was requested, no answer yet
+    RUNNING = "running"        # a command was sent, its transition is awaited
+    WAITING = "waiting"        # holding its next command while updates catch up
 
 
 @dataclass
 class _Sim:
     name: str
-    phase: str = "idle"            # idle | resetting | running | waiting
+    phase: Phase = Phase.IDLE
     episode_id: int | None = None
     evaluation: bool = False
     obs: np.ndarray | None = None
     step: int = 0
     episode_return: float = 0.0
     seed: int = 0
+    last_output: Reset | Command | None = None   # what it was last asked: re-sent on a timeout
+    asked_at: float | None = None                # when (None: the clock has not ticked since)
+    retries: int = 0
+    heard_at: float | None = None                # last answer or transition from it
 
 
-class RejectedTransition(ValueError):
+class RejectedTransition(Rejected):
     """A transition that must not enter any buffer; the message says why."""
 
 
@@ -94,6 +127,13 @@ class OnlineLearner:
         self.new_evaluations: list[dict[str, Any]] = []       # not yet taken by the caller
         self.final_evaluation_done = False
         self.finished = False
+        self.rejected: Counter = Counter()   # transitions refused, by reason
+        self.aborted: Counter = Counter()    # episodes aborted, by reason
+        self.now: float | None = None        # the last time tick() was given
+
+    def restore_evaluations(self, rows: list[dict[str, Any]]) -> None:
+        """On resume: the run's earlier evaluations (for the status and the schedule)."""
+        self.evaluations = [dict(r) for r in rows]
 
     # ------------------------------------------------------------------ state
 
@@ -111,7 +151,7 @@ class OnlineLearner:
 
     def updates_allowed(self) -> bool:
         """Updates run except during evaluation episodes (the evaluated policy stays fixed)."""
-        return not any(s.evaluation and s.phase in ("resetting", "running") for s in self.sims.values())
+        return not any(s.evaluation and s.phase in (Phase.RESETTING, Phase.RUNNING) for s in self.sims.values())
 
     # ------------------------------------------------------------------ decisions
 
@@ -122,7 +162,7 @@ class OnlineLearner:
     def _next_episode(self, sim: _Sim) -> list[Output]:
         """What ``sim`` does once its episode is over: evaluate, train, or stop."""
         loop = self.cfg.loop
-        sim.phase = "idle"
+        sim.phase, sim.last_output = Phase.IDLE, None
         if self.finished:
             return []
         if self.evaluation_due:
@@ -134,20 +174,24 @@ class OnlineLearner:
                 return self._reset(sim, seed, evaluation=True)
             return self._maybe_finish_evaluation()
         if self.done_training:
-            self.finished = all(s.phase == "idle" for s in self.sims.values())
+            self.finished = all(s.phase is Phase.IDLE for s in self.sims.values())
             return []
         seed = loop.train_seed + self.training_episodes_started
         self.training_episodes_started += 1
         return self._reset(sim, seed, evaluation=False)
 
     def _reset(self, sim: _Sim, seed: int, evaluation: bool) -> list[Output]:
-        sim.phase, sim.evaluation, sim.episode_id, sim.obs = "resetting", evaluation, None, None
+        sim.phase, sim.evaluation, sim.episode_id, sim.obs = Phase.RESETTING, evaluation, None, None
         sim.step, sim.episode_return, sim.seed = 0, 0.0, int(seed)
-        return [Reset(sim.name, int(seed), evaluation)]
+        return [self._ask(sim, Reset(sim.name, int(seed), evaluation))]
+
+    def _ask(self, sim: _Sim, output: Reset | Command) -> Reset | Command:
+        sim.last_output, sim.asked_at, sim.retries = output, self.now, 0
+        return output
 
     def _maybe_finish_evaluation(self) -> list[Output]:
         loop = self.cfg.loop
-        if len(self.eval_results) < loop.eval_episodes or any(s.phase != "idle" for s in self.sims.values()):
+        if len(self.eval_results) < loop.eval_episodes or any(s.phase is not Phase.IDLE for s in self.sims.values()):
             return []
         successes = [s for s, _, _ in self.eval_results]
         returns = [r for _, r, _ in self.eval_results]
@@ -171,47 +215,69 @@ class OnlineLearner:
         """Called after updates ran: release simulators that waited on the backlog."""
         outputs: list[Output] = []
         for sim in self.sims.values():
-            if sim.phase == "waiting" and not self._lagging():
+            if sim.phase is Phase.WAITING and not self._lagging():
                 outputs += self._act(sim)
-            elif sim.phase == "idle" and not self.finished and self.agent.pending_updates == 0:
+            elif sim.phase is Phase.IDLE and not self.finished and self.agent.pending_updates == 0:
                 outputs += self._next_episode(sim)
         return outputs
 
     def on_reset(self, sim_name: str, success: bool, episode_id: int, observation: np.ndarray) -> list[Output]:
         """The reset requested for ``sim_name`` was answered."""
         sim = self.sims[sim_name]
-        if sim.phase != "resetting":
+        sim.heard_at = self.now
+        if sim.phase is not Phase.RESETTING:
             return []
         if not success:
             return self._reset(sim, sim.seed, sim.evaluation)  # ask again; the node logs why it failed
-        obs = self._check_obs(observation, "initial observation")
-        sim.phase, sim.episode_id, sim.obs = "running", int(episode_id), obs
+        try:
+            obs = as_vector(observation, self.obs_dim, "initial observation")
+        except Rejected as error:
+            self.rejected[error.reason] += 1
+            return [Warning("reset", f"{sim_name or '/'}: reset answer refused ({error}); asking again")] + \
+                self._reset(sim, sim.seed, sim.evaluation)
+        sim.phase, sim.episode_id, sim.obs = Phase.RUNNING, int(episode_id), obs
         return self._act(sim)
 
-    def _check_obs(self, obs: Any, what: str) -> np.ndarray:
-        arr = np.asarray(obs, dtype=np.float32)
-        if arr.shape != (self.obs_dim,):
-            raise RejectedTransition(f"{what} has {arr.size} entries, expected {self.obs_dim}")
-        if not np.all(np.isfinite(arr)):
-            raise RejectedTransition(f"{what} holds NaN or inf")
-        return arr
+    def _abort(self, sim: _Sim, reason: str, text: str) -> list[Output]:
+        """End ``sim``'s episode where it is (it cannot go on) and start another."""
+        self.aborted[reason] += 1
+        warning = Warning(f"abort-{reason}", f"{sim.name or '/'}: {text}; episode {sim.episode_id} aborted after "
+                                             f"{sim.step} steps, resetting the simulator")
+        if sim.evaluation:  # not counted: the same evaluation episode runs again
+            return [warning] + self._reset(sim, sim.seed, evaluation=True)
+        if sim.step > 0 and not self.done_training:
+            self.agent.end_episode()  # its steps so far stay, cut as by a time limit
+        return [warning] + self._next_episode(sim)
 
     def on_transition(self, sim_name: str, episode_id: int, step: int, observation: Any, action: Any,
                       next_observation: Any, terminated: bool, truncated: bool, reward: float) -> list[Output]:
-        """One simulator step. Raises RejectedTransition for anything that must not be learned from."""
+        """One simulator step. Raises RejectedTransition for anything that must not be learned from;
+        returns the recovery (abort and reset) when the step shows the episode cannot go on."""
         sim = self.sims.get(sim_name)
         if sim is None:
-            raise RejectedTransition(f"transition from unknown simulator {sim_name!r}")
-        if sim.phase != "running" or episode_id != sim.episode_id:
-            raise RejectedTransition(f"transition of episode {episode_id} on {sim_name!r}, which is not the "
-                                     f"running episode ({sim.episode_id})")
-        if step != sim.step:
-            raise RejectedTransition(f"step {step} of episode {episode_id} on {sim_name!r}; expected {sim.step}")
-        obs = self._check_obs(observation, "observation")
-        next_obs = self._check_obs(next_observation, "next observation")
-        act = np.asarray(action, dtype=np.float32)
-        if act.shape != (self.act_dim,) or not np.all(np.isfinite(act)) or np.any(np.abs(act) > 1.0 + 1e-6):
-            raise RejectedTransition(f"action {act.tolist()} is not {self.act_dim} finite values in [-1, 1]")
+            raise self._reject("unknown_sim", f"transition from unknown simulator {sim_name!r}")
+        try:
+            obs, act, next_obs = checked_step(observation, action, next_observation, self.obs_dim, self.act_dim)
+            if not np.isfinite(reward):
+                raise Rejected("non_finite", "reward is NaN or inf")
+        except Rejected as error:
+            raise self._reject(error.reason, f"{sim_name or '/'}: {error}") from None
+        sim.heard_at = self.now
+        if sim.phase is not Phase.RUNNING:
+            raise self._reject("unexpected", f"transition of episode {episode_id} on {sim_name!r}, which is not "
+                                             f"running an episode")
+        if episode_id != sim.episode_id:
+            if step == 0:  # the simulator started another episode under us: it restarted or was reset
+                return self._abort(sim, "restarted", f"a new episode {episode_id} began on the simulator")
+            raise self._reject("episode_id", f"transition of episode {episode_id} on {sim_name!r}, which is not "
+                                             f"the running episode ({sim.episode_id})")
+        if step < sim.step:
+            if step == 0:  # the episode started over: a simulator restarted with the same episode id
+                return self._abort(sim, "restarted", f"step 0 of episode {episode_id} arrived again")
+            raise self._reject("duplicate", f"step {step} of episode {episode_id} on {sim_name!r} again; "
+                                            f"expected {sim.step}")
+        if step > sim.step:
+            return self._abort(sim, "lost_step", f"step {step} arrived, expected {sim.step} (a transition was lost)")
         sim.step += 1
         sim.episode_return += float(reward)
         ended = bool(terminated or truncated)
@@ -230,14 +296,52 @@ class OnlineLearner:
             self.eval_results.append((bool(terminated), sim.episode_return, sim.step))
         return self._next_episode(sim)
 
+    def _reject(self, reason: str, text: str) -> RejectedTransition:
+        self.rejected[reason] += 1
+        return RejectedTransition(reason, text)
+
+    def tick(self, now: float) -> list[Output]:
+        """Liveness: re-send what went unanswered, abort what cannot go on, notice a gone simulator."""
+        self.now = now
+        live = self.cfg.liveness
+        outputs: list[Output] = []
+        for sim in self.sims.values():
+            if sim.heard_at is None:
+                sim.heard_at = now
+            if live.peer_timeout > 0 and now - sim.heard_at > live.peer_timeout and not self.finished:
+                raise PeerGone(f"simulator {sim.name or '/'} sent nothing for {now - sim.heard_at:.0f} s "
+                               f"(peer_timeout {live.peer_timeout:g} s): is it running?")
+            if sim.phase not in (Phase.RESETTING, Phase.RUNNING) or sim.last_output is None:
+                continue
+            if sim.asked_at is None:
+                sim.asked_at = now
+                continue
+            waited = now - sim.asked_at
+            if sim.phase is Phase.RESETTING and waited > live.reply_timeout:
+                outputs.append(Warning("reset-timeout", f"{sim.name or '/'}: no answer from reset_episode in "
+                                                        f"{waited:.1f} s; asking again"))
+                outputs.append(self._ask(sim, sim.last_output))
+            elif sim.phase is Phase.RUNNING and waited > live.step_timeout:
+                if sim.retries >= live.step_retries:
+                    outputs += self._abort(sim, "no_step", f"no transition for step {sim.step} after "
+                                                           f"{sim.retries + 1} commands")
+                    continue
+                sim.retries += 1
+                sim.asked_at = now
+                outputs.append(Warning("step-timeout", f"{sim.name or '/'}: no transition for step {sim.step} of "
+                                                       f"episode {sim.episode_id} in {waited:.1f} s; sending the "
+                                                       f"command again ({sim.retries}/{live.step_retries})"))
+                outputs.append(sim.last_output)
+        return outputs
+
     def _act(self, sim: _Sim) -> list[Output]:
         if not sim.evaluation and self._lagging():
-            sim.phase = "waiting"
+            sim.phase = Phase.WAITING
             return []
-        sim.phase = "running"
+        sim.phase = Phase.RUNNING
         assert sim.obs is not None
         action = self.agent.act(sim.obs, explore=not sim.evaluation)
-        return [Command(sim.name, np.asarray(action, dtype=np.float32))]
+        return [self._ask(sim, Command(sim.name, np.asarray(action, dtype=np.float32)))]
 
     def run_updates(self, max_updates: int) -> dict[str, float]:
         """Run up to ``max_updates`` of the owed updates; returns their statistics."""
@@ -245,3 +349,44 @@ class OnlineLearner:
         if owed <= 0 or max_updates <= 0 or not self.updates_allowed():
             return {}
         return self.agent.update(min(owed, max_updates))
+
+
+def _string_list(value: Any) -> str | None:
+    return None if all(isinstance(v, str) for v in value) else "must be a list of strings"
+
+
+@dataclass
+class LearnerSettings:
+    """The ``dac_learner`` node's own settings (its evaluation schedule is a LoopConfig, its
+    waits a LivenessConfig, its agent an AgentConfig: the node's parameters are derived
+    from all four)."""
+
+    mode: str = documented("train", "train: learn online from demonstrations; deploy: run a checkpoint's policy.",
+                           one_of("train", "deploy"))
+    task: str = documented("KukaReach-v0", "Task name (KukaReach-v0 or KukaPushNext-v0); fixes the observation size.",
+                           one_of("KukaReach-v0", "KukaPushNext-v0"))
+    demos: tuple[str, ...] = documented(("",), "Demonstration bags: bag directories, session directories or globs "
+                                               "(train).", _string_list)
+    scripted_demos: int = documented(0, "Use this many scripted-expert demonstrations instead of bags (train).",
+                                     non_negative)
+    scripted_demo_noise: float = documented(0.1, "Std of the scripted expert's action noise (noisy demonstrations).",
+                                            non_negative)
+    live_demos: int = documented(0, "Train from demonstrations that arrive on the demonstrations topic (e.g. "
+                                    "dac_bag play): wait for this many complete episodes before training starts.",
+                                 non_negative)
+    algo: str = documented("dac", "Algorithm variant (dac, gail, logd, ... as dac_train --algo; not bc).",
+                           one_of(*VARIANTS))
+    seed: int = documented(0, "Seed of the agent and of the training episodes.")
+    run_dir: str = documented("runs/dac_learner", "Run directory (config, metrics, checkpoints, curve); resumed if "
+                                                  "it holds a checkpoint.", non_empty)
+    checkpoint_every: int = documented(1000, "Environment steps between checkpoints.", positive)
+    checkpoint: str = documented("", "Deploy: checkpoint to load (default: <run_dir>/checkpoints/best.pt, the best "
+                                     "evaluation's, else latest.pt).")
+    sim_namespaces: tuple[str, ...] = documented(("",), "Namespaces of the simulators to drive (one replay buffer "
+                                                        "for all).", non_empty)
+    max_step: float = documented(0.03, "The simulators' max_step (m per unit action); must match them.", positive)
+    control_hz: float = documented(10.0, "The simulators' control rate (Hz); must match them.", positive)
+    max_update_lag: int = documented(100, "Simulators wait while more updates than this are owed.", non_negative)
+    updates_per_tick: int = documented(4, "Gradient updates run per executor pass between callbacks.", positive)
+    command_timeout: float = documented(0.5, "Deploy: zero displacement when no observation arrived for this long "
+                                             "(s).", positive)

@@ -1,33 +1,67 @@
-"""The one way the dac_ros nodes start and stop: init, spin, and a clean exit (status 0) on Ctrl-C."""
+"""The one way the dac_ros nodes start and stop.
+
+- SIGINT and SIGTERM (Ctrl-C, ``timeout``, systemd, ``docker stop``, a launch system) both
+  ask for a clean stop: the callback running at that moment finishes, then ``on_stop``
+  runs (e.g. save a checkpoint) and the process exits 0. A second signal during that
+  stop is ignored, so a checkpoint is never cut in half.
+- A node that finished its job raises ``SystemExit(code)`` from a callback: that code
+  is the exit status.
+- User errors (a bad parameter, a missing or corrupt file, an unwritable folder) end
+  the node with one line on stderr, ``<node>: error: <what and where>``, and exit 1;
+  set ``DAC_ROS_DEBUG=1`` for the traceback (dac_ros.exits).
+"""
 from __future__ import annotations
 
+import os
+import sys
 from typing import Callable, TypeVar
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from dac_ros.exits import USER_ERRORS, StopRequest, report
 
 N = TypeVar("N", bound=Node)
 
+SPIN_PERIOD_S = 0.05
+
 
 def run_node(make_node: Callable[[], N], args: list[str] | None = None,
-             on_interrupt: Callable[[N], None] | None = None, on_exit: Callable[[N], None] | None = None) -> None:
-    """Build the node and spin it until Ctrl-C, an external shutdown, or ``SystemExit`` from a callback
-    (a node that has finished its job). ``on_interrupt`` runs on Ctrl-C / shutdown only (e.g. save a
-    checkpoint), ``on_exit`` always, before the node is destroyed."""
-    rclpy.init(args=args)
+             on_stop: Callable[[N], None] | None = None, on_exit: Callable[[N], None] | None = None,
+             program: str | None = None) -> None:
+    """Build the node and spin it until SIGINT/SIGTERM, an external shutdown, or ``SystemExit`` from
+    a callback. ``on_stop`` runs on a signal or shutdown only (e.g. save a checkpoint), ``on_exit``
+    always, before the node is destroyed. Exits the process with the resulting status."""
+    program = program or os.path.basename(sys.argv[0]) or "node"
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopRequest().install()
     node: N | None = None
+    status = 0
     try:
         node = make_node()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        if node is not None and on_interrupt is not None:
-            on_interrupt(node)
-    except SystemExit:
-        pass
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while stop.signal is None and rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+        if on_stop is not None:
+            on_stop(node)
+    except ExternalShutdownException:
+        if node is not None and on_stop is not None:
+            on_stop(node)
+    except SystemExit as done:
+        status = done.code if isinstance(done.code, int) else (0 if done.code is None else 1)
+        if done.code is not None and not isinstance(done.code, int):
+            print(f"{program}: {done.code}", file=sys.stderr, flush=True)
+    except USER_ERRORS as error:
+        status = report(program, error)
     finally:
         if node is not None:
-            if on_exit is not None:
-                on_exit(node)
-            node.destroy_node()
+            try:
+                if on_exit is not None:
+                    on_exit(node)
+            finally:
+                node.destroy_node()
         rclpy.try_shutdown()
+    sys.exit(status)

@@ -1,35 +1,69 @@
 """Declaring a node's ROS parameters from one table, so code and docs cannot drift.
 
-Each node lists its parameters as :class:`Param` rows; :func:`declare_all`
-declares them with their descriptions (``ros2 param describe`` shows them) and
-returns the values, and :func:`markdown_table` renders the same rows for the
-README.
+Each node lists its parameters as :class:`Param` rows, most of them derived from a
+settings dataclass with :func:`dataclass_params` (its fields' defaults, ``help``
+texts and checks); :func:`declare_all` declares them with their descriptions
+(``ros2 param describe`` shows them), read-only (no node applies a change after
+start-up, so ``ros2 param set`` is refused instead of answering "successful" and
+doing nothing), checks every value and returns them; :func:`markdown_table`
+renders the same rows for the README.
 """
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
+
+
+class ParameterError(ValueError):
+    """A parameter value that the node cannot run with; the message names the parameter."""
 
 
 @dataclass(frozen=True)
 class Param:
-    """One ROS parameter: its name, default (which fixes its type) and what it means."""
+    """One ROS parameter: its name, default (which fixes its type), what it means, and an
+    optional check (``value -> None`` if valid, else what is wrong)."""
 
     name: str
     default: Any
     description: str
+    check: Callable[[Any], str | None] | None = None
 
 
 def declare_all(node, params: Sequence[Param]) -> dict[str, Any]:
-    """Declare every parameter on ``node``; returns ``{name: value}`` (YAML/CLI overrides applied)."""
+    """Declare every parameter on ``node`` (read-only); returns ``{name: value}`` with YAML/CLI
+    overrides applied. Raises :class:`ParameterError` naming the first bad value."""
     from rcl_interfaces.msg import ParameterDescriptor
+    from rclpy.exceptions import InvalidParameterTypeException
 
     values = {}
     for param in params:
-        descriptor = ParameterDescriptor(description=param.description)
-        values[param.name] = node.declare_parameter(param.name, param.default, descriptor).value
+        is_float = isinstance(param.default, float)
+        # Floats accept integers too (a YAML "control_rate: 20" is an integer).
+        descriptor = ParameterDescriptor(description=param.description, read_only=True, dynamic_typing=is_float)
+        try:
+            value = node.declare_parameter(param.name, param.default, descriptor).value
+        except InvalidParameterTypeException as error:
+            raise ParameterError(f"parameter {param.name}: {error}") from None
+        values[param.name] = _checked(param, value)
     return values
+
+
+def _checked(param: Param, value: Any) -> Any:
+    if isinstance(param.default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(f"parameter {param.name} must be a number, not {value!r}")
+        value = float(value)
+    elif param.default is not None and type(value) is not type(param.default) and not (
+            isinstance(param.default, list) and isinstance(value, (list, tuple))):
+        raise ParameterError(f"parameter {param.name} must be of type {type(param.default).__name__}, "
+                             f"not {value!r}")
+    if isinstance(value, list) and param.default and isinstance(param.default[0], float):
+        value = [float(v) for v in value]
+    problem = param.check(value) if param.check is not None else None
+    if problem:
+        raise ParameterError(f"parameter {param.name} = {value!r}: {problem}")
+    return value
 
 
 def markdown_table(params: Sequence[Param]) -> str:
@@ -41,11 +75,16 @@ def markdown_table(params: Sequence[Param]) -> str:
     return "\n".join(rows)
 
 
+def _join(prefix: str, name: str) -> str:
+    return f"{prefix}.{name}" if prefix else name
+
+
 def dataclass_params(prefix: str, config: Any, skip: Sequence[str] = ()) -> list[Param]:
     """One :class:`Param` per field of the (nested) dataclass instance ``config``, named
-    ``prefix.field`` (``prefix.sub.field`` for nested ones), its value the default and its
-    ``help`` metadata the description. Tuples become lists (ROS arrays). ``skip``: dotted
-    field names (without the prefix) to leave out."""
+    ``prefix.field`` (``prefix.sub.field`` for nested ones; just ``field`` when ``prefix`` is
+    empty), its value the default, its ``help`` metadata the description and its ``check``
+    metadata the check. Tuples become lists (ROS arrays). ``skip``: dotted field names
+    (without the prefix) to leave out."""
     out: list[Param] = []
     for f in dataclasses.fields(config):
         value = getattr(config, f.name)
@@ -53,10 +92,10 @@ def dataclass_params(prefix: str, config: Any, skip: Sequence[str] = ()) -> list
             continue
         if dataclasses.is_dataclass(value):
             inner = [s[len(f.name) + 1:] for s in skip if s.startswith(f.name + ".")]
-            out += dataclass_params(f"{prefix}.{f.name}", value, inner)
+            out += dataclass_params(_join(prefix, f.name), value, inner)
             continue
         default = list(value) if isinstance(value, tuple) else value
-        out.append(Param(f"{prefix}.{f.name}", default, f.metadata.get("help", "")))
+        out.append(Param(_join(prefix, f.name), default, f.metadata.get("help", ""), f.metadata.get("check")))
     return out
 
 
@@ -65,7 +104,7 @@ def dataclass_from_params(config: Any, prefix: str, values: dict[str, Any]) -> A
     (as :func:`declare_all` returns them) applied; lists become tuples again."""
     changes: dict[str, Any] = {}
     for f in dataclasses.fields(config):
-        name = f"{prefix}.{f.name}"
+        name = _join(prefix, f.name)
         current = getattr(config, f.name)
         if dataclasses.is_dataclass(current):
             changes[f.name] = dataclass_from_params(current, name, values)

@@ -9,22 +9,27 @@ A run directory holds ``config.json`` (the resolved settings), ``metrics.jsonl``
 (one JSON object per training episode and per evaluation), ``curve.png`` (the
 evaluation curve), and ``checkpoints/latest.pt`` (agent, optimisers, buffers,
 counters; tensors and plain containers only, loadable with
-``torch.load(..., weights_only=True)``). Ctrl-C saves a checkpoint and exits 0.
+``torch.load(..., weights_only=True)``). SIGINT (Ctrl-C) and SIGTERM save a checkpoint
+at the next environment step and exit 0; a resume continues the metrics from that
+checkpoint. Bad flags, files or folders: one line on stderr, exit 1
+(``DAC_ROS_DEBUG=1`` for the traceback).
 """
 from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from dac_ros.run_dir import Run
+from dac_ros.exits import USER_ERRORS, StopRequest, report
+from dac_ros.run_dir import Run, next_checkpoint_step
+from dac_ros.tasks import KUKA_PREFIX, TOY_TASK, env_dims, load_demonstrations, make_env, train_seed
 
-KUKA_PREFIX = "Kuka"
-TOY_TASK = "point-reach"
+
+class Interrupted(Exception):
+    """SIGINT or SIGTERM arrived: stop at this step, keep the work."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -92,57 +97,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-# --------------------------------------------------------------------- tasks
-def make_env(task: str, env_kwargs: dict[str, Any]) -> Any:
-    """An environment whose actions are in ``[-1, 1]``."""
-    if task == TOY_TASK:
-        from dac_ros.core.toy import PointReach
-
-        return PointReach(**env_kwargs)
-    import gymnasium as gym
-
-    if task.startswith(KUKA_PREFIX):
-        try:
-            import dac_kuka_sim  # noqa: F401  (registers the tasks)
-        except ImportError as exc:
-            raise SystemExit(f"dac_train: task {task} needs the dac_kuka_sim package ({exc})") from exc
-        return gym.make(f"dac_kuka_sim/{task}", **env_kwargs)
-    env = gym.make(task, **env_kwargs)
-    low, high = env.action_space.low, env.action_space.high
-    if (low != -1).any() or (high != 1).any():
-        env = gym.wrappers.RescaleAction(env, -1.0, 1.0)
-    return env
-
-
-def load_demonstrations(task: str, source: str, count: int, noise: float | None, seed: int,
-                        env_kwargs: dict[str, Any]) -> list:
-    """Demonstrations as core :class:`~dac_ros.core.episodes.Episode` objects."""
-    from dac_ros.core.episodes import Episode
-
-    if source.endswith(".pt"):
-        import torch
-
-        episodes = torch.load(source, weights_only=True)
-        return [Episode.from_dict({k: (v.numpy() if hasattr(v, "numpy") else v) for k, v in d.items()})
-                for d in episodes[:count]]
-    if source != "scripted":  # recorded bags (dac_ros.bags): a bag, a session directory or a glob
-        from dac_ros.bags import load_demonstrations as load_bags
-
-        return load_bags(source, task)[:count]
-    if task == TOY_TASK:
-        from dac_ros.core.toy import point_reach_demonstrations
-
-        kwargs = {} if noise is None else {"noise": noise}
-        return point_reach_demonstrations(count, seed=seed, **kwargs, **env_kwargs)
-    if task.startswith(KUKA_PREFIX):
-        from dac_kuka_sim.experts import collect_demonstrations
-
-        kwargs = {} if noise is None else {"noise": noise}
-        return [Episode.from_dict(d) for d in collect_demonstrations(task, count, seed=seed, **kwargs,
-                                                                         **env_kwargs)]
-    raise SystemExit(f"dac_train: no scripted expert for {task}; pass --demo-source FILE or --algo td3")
-
-
 def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
     """The run's settings as plain JSON (what config.json stores)."""
     from dac_ros.core.config import VARIANTS, AgentConfig, BCConfig, DiscriminatorConfig, TD3Config, variant
@@ -158,7 +112,7 @@ def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
                   "seed": args.seed if args.demo_seed is None else args.demo_seed, "subsampling": subsampling},
         "loop": LoopConfig(total_steps=20_000 if args.steps is None else args.steps, eval_every=args.eval_every,
                            dense_eval_every=args.dense_eval_every, dense_eval_until=args.dense_eval_until,
-                           eval_episodes=args.eval_episodes, train_seed=args.seed * 100_003).__dict__,
+                           eval_episodes=args.eval_episodes, train_seed=train_seed(args.seed)).__dict__,
         "checkpoint_every": args.checkpoint_every,
     }
     if args.algo == "bc":
@@ -184,111 +138,130 @@ def default_run_dir(settings: dict[str, Any]) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``dac_train``; returns the exit status (0 on Ctrl-C, after a checkpoint)."""
-    # Raise KeyboardInterrupt on SIGINT even when started with SIGINT ignored (a background job).
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    """Entry point of ``dac_train``; returns the exit status (0 after a signal, once the checkpoint is saved)."""
+    stop = StopRequest().install()
+    args = build_parser().parse_args(argv)
+    state: dict[str, Any] = {}
     try:
-        args = build_parser().parse_args(argv)
-        return _train(args)
-    except KeyboardInterrupt:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not break the checkpoint
-        agent, run = _STATE.get("agent"), _STATE.get("run")
-        if agent is not None and run is not None:
-            path = run.save(agent)
-            try:
-                run.plot(_STATE.get("title", ""))
-            except Exception:  # noqa: BLE001 - the checkpoint matters, the picture does not
-                pass
-            print(f"\ndac_train: interrupted; checkpoint saved to {path}", file=sys.stderr)
-        else:
-            print("\ndac_train: interrupted before training started", file=sys.stderr)
+        return _train(args, stop, state)
+    except Interrupted:
+        agent, run = state.get("agent"), state.get("run")
+        if agent is None or run is None:
+            print(f"\ndac_train: {stop.signal} before training started; nothing to save", file=sys.stderr)
+            return 0
+        path = run.save(agent)
+        try:
+            run.plot(state.get("title", ""))
+        except Exception:  # noqa: BLE001 - the checkpoint matters, the picture does not
+            pass
+        print(f"\ndac_train: {stop.signal}; checkpoint of {agent.env_steps} env steps saved to {path}",
+              file=sys.stderr)
         return 0
+    except USER_ERRORS as error:
+        return report("dac_train", error)
 
 
-_STATE: dict[str, Any] = {}
-
-
-def _train(args: argparse.Namespace) -> int:
+def _train(args: argparse.Namespace, stop: StopRequest, state: dict[str, Any]) -> int:
     import torch
 
     from dac_ros.core.agent import DACAgent
     from dac_ros.core.bc import BCAgent
-    from dac_ros.core.config import AgentConfig, BCConfig
+    from dac_ros.core.config import AgentConfig, BCConfig, problems
     from dac_ros.core.training import LoopConfig, TrainingLoop, train_bc
 
+    def check_stop(*_: Any) -> None:
+        if stop.signal is not None:
+            raise Interrupted(stop.signal)
+
     torch.set_num_threads(max(1, args.threads))
-    checkpoint = None
     if args.resume:
-        run = Run(Path(args.resume))
-        settings = json.loads((run.path / "config.json").read_text())
+        run, checkpoint = Run.open(args.resume, resume=True)
+        settings = run.settings()
         if args.steps is not None:
             settings["loop"]["total_steps"] = args.steps
-        checkpoint = torch.load(run.checkpoints / "latest.pt", weights_only=True)
     else:
-        settings = resolve_settings(args)
+        settings, checkpoint = resolve_settings(args), None
         run = Run(Path(args.run_dir) if args.run_dir else default_run_dir(settings))
-    (run.path / "config.json").write_text(json.dumps(settings, indent=2, sort_keys=True) + "\n")
-    title = f"{settings['task']} {settings['algo']} seed {settings['seed']}"
-    _STATE.update(run=run, title=title)
-    print(f"dac_train: run directory {run.path}", file=sys.stderr)
-
+        if run.latest.exists():
+            raise FileExistsError(f"{run.path}: holds a run already; continue it with --resume {run.path}")
     loop_cfg = LoopConfig(**settings["loop"])
+    agent_cfg = AgentConfig.from_dict(settings["agent"]) if "agent" in settings else None
+    bad = problems(loop_cfg) + (problems(agent_cfg) if agent_cfg is not None else [])
+    if settings["checkpoint_every"] <= 0:
+        bad.append(f"checkpoint_every = {settings['checkpoint_every']}: must be > 0")
+    if bad:
+        raise ValueError("bad settings: " + "; ".join(bad))
+    title = f"{settings['task']} {settings['algo']} seed {settings['seed']}"
+
     env_kwargs = settings["env_kwargs"]
     eval_env = make_env(settings["task"], env_kwargs)
     demos_cfg = settings["demos"]
-    obs_dim = int(eval_env.observation_space.shape[0]) if hasattr(eval_env, "observation_space") \
-        else int(eval_env.obs_dim)
-    act_dim = int(eval_env.action_space.shape[0]) if hasattr(eval_env, "action_space") else int(eval_env.act_dim)
-
+    obs_dim, act_dim = env_dims(eval_env)
     algo = settings["algo"]
     needs_demos = algo != "td3" and checkpoint is None
     demos = load_demonstrations(settings["task"], demos_cfg["source"], demos_cfg["count"], demos_cfg["noise"],
                                 demos_cfg["seed"], env_kwargs) if needs_demos else None
+    if needs_demos and not demos:
+        raise ValueError(f"no demonstrations of {settings['task']} in {demos_cfg['source']}")
     if demos:
         lengths = [len(d) for d in demos]
         success = sum(bool(d.metadata.get("success", d.terminated)) for d in demos)
         print(f"dac_train: {len(demos)} demonstrations, {sum(lengths)} steps (mean length "
               f"{sum(lengths) / len(lengths):.1f}), {success} successful", file=sys.stderr)
 
+    if algo == "bc":
+        agent = BCAgent.from_state_dict(checkpoint) if checkpoint is not None else BCAgent(
+            obs_dim, act_dim, BCConfig(**_tuple_fields(settings["bc"])), demos,
+            subsampling=demos_cfg["subsampling"], seed=settings["seed"])
+    elif checkpoint is not None:
+        agent = DACAgent.from_state_dict(checkpoint)
+        agent.end_episode()  # an episode in progress at the checkpoint is not continued
+    else:
+        agent = DACAgent(obs_dim, act_dim, agent_cfg, demos, settings["seed"])
+    if checkpoint is None:  # everything is in place: only now does the run directory appear
+        run, _ = Run.open(run.path, settings, resume=False)
+    else:
+        run.write_settings(settings)
+    state.update(run=run, agent=agent, title=title)
+    print(f"dac_train: run directory {run.path}" + (f" (resumed at {agent.env_steps if algo != 'bc' else agent.steps}"
+          " steps)" if checkpoint is not None else ""), file=sys.stderr)
+
     progress = _progress_bar(loop_cfg.total_steps, disabled=args.no_progress)
-    last_eval: dict[str, Any] = {}
+    evaluations = run.evaluations()
+    last_eval: dict[str, Any] = dict(evaluations[-1]) if evaluations else {}
 
     def on_eval(row: dict[str, Any]) -> None:
         last_eval.update(row)
         run.record_evaluation(agent, row)
         progress.set_postfix(success=f"{row['success_rate']:.2f}", ret=f"{row['mean_return']:.1f}")
 
+    def on_progress(n: int) -> None:
+        progress.update(n - progress.n)
+        check_stop()
+
     if algo == "bc":
-        agent = BCAgent.from_state_dict(checkpoint) if checkpoint is not None else BCAgent(
-            obs_dim, act_dim, BCConfig(**_tuple_fields(settings["bc"])), demos,
-            subsampling=demos_cfg["subsampling"], seed=settings["seed"])
-        _STATE["agent"] = agent
         progress.update(agent.steps)
-        train_bc(agent, eval_env, loop_cfg, on_eval=on_eval,
-                 on_progress=lambda n: progress.update(n - progress.n))
+        train_bc(agent, eval_env, loop_cfg, on_eval=on_eval, on_progress=on_progress)
     else:
-        if checkpoint is not None:
-            agent = DACAgent.from_state_dict(checkpoint)
-            agent.end_episode()  # the episode in progress at the checkpoint is not continued
-        else:
-            agent = DACAgent(obs_dim, act_dim, AgentConfig.from_dict(settings["agent"]), demos, settings["seed"])
-        _STATE["agent"] = agent
         env = make_env(settings["task"], env_kwargs)
         progress.update(agent.env_steps)
-        next_checkpoint = [(agent.env_steps // settings["checkpoint_every"] + 1) * settings["checkpoint_every"]]
+        next_checkpoint = [next_checkpoint_step(agent.env_steps, settings["checkpoint_every"])]
 
         def on_episode(row: dict[str, Any]) -> None:
             run.log("episode", row)
             if "logit_spread" in row:
                 progress.set_postfix(success=f"{last_eval.get('success_rate', 0):.2f}",
                                      spread=f"{row['logit_spread']:.2f}", q=f"{row.get('q', 0):.1f}")
+
+        def on_boundary() -> None:
             if agent.env_steps >= next_checkpoint[0]:
                 run.save(agent)
                 run.plot(title)
-                next_checkpoint[0] += settings["checkpoint_every"]
+                next_checkpoint[0] = next_checkpoint_step(agent.env_steps, settings["checkpoint_every"])
+            check_stop()
 
         TrainingLoop(agent, env, eval_env, loop_cfg, on_episode=on_episode, on_eval=on_eval,
-                     on_progress=lambda n: progress.update(n - progress.n)).run()
+                     on_progress=on_progress, on_boundary=on_boundary).run()
     progress.close()
     path = run.save(agent)
     run.plot(title)

@@ -10,42 +10,91 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Callable, Literal
 
 RewardKind = Literal["dac", "gail", "logd", "env"]
 DiscriminatorKind = Literal["gail", "airl", "fixed"]
 Schedule = Literal["episode", "step"]
 
 
-def documented(default: Any, help: str) -> Any:  # noqa: A002 - "help" mirrors argparse
+Check = Callable[[Any], "str | None"]
+
+
+def documented(default: Any, help: str, check: Check | None = None) -> Any:  # noqa: A002 - "help" mirrors argparse
+    """A dataclass field with its help text and, optionally, a check: a function of the value
+    that returns ``None`` when it is valid, else what is wrong (e.g. ``"must be > 0"``)."""
+    metadata = {"help": help, "check": check}
     if isinstance(default, (list, dict, tuple)):
-        return field(default_factory=lambda: type(default)(default), metadata={"help": help})
-    return field(default=default, metadata={"help": help})
+        return field(default_factory=lambda: type(default)(default), metadata=metadata)
+    return field(default=default, metadata=metadata)
+
+
+# ---------------------------------------------------------------- checks
+def positive(value: Any) -> str | None:
+    return None if value > 0 else "must be > 0"
+
+
+def non_negative(value: Any) -> str | None:
+    return None if value >= 0 else "must be >= 0"
+
+
+def unit_interval(value: Any) -> str | None:
+    return None if 0 <= value <= 1 else "must be in [0, 1]"
+
+
+def non_empty(value: Any) -> str | None:
+    return None if len(value) > 0 else "must not be empty"
+
+
+def one_of(*choices: Any) -> Check:
+    def check(value: Any) -> str | None:
+        return None if value in choices else f"must be one of {', '.join(map(str, choices))}"
+    return check
+
+
+def all_positive(value: Any) -> str | None:
+    return None if len(value) > 0 and all(v > 0 for v in value) else "must be a non-empty list of values > 0"
+
+
+def problems(config: Any, prefix: str = "") -> list[str]:
+    """Every field of the (nested) dataclass instance ``config`` whose check fails, as
+    ``"<prefix><field> = <value>: <what is wrong>"``."""
+    out: list[str] = []
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):
+            out += problems(value, f"{prefix}{f.name}.")
+            continue
+        check = f.metadata.get("check")
+        problem = check(value) if check is not None else None
+        if problem:
+            out.append(f"{prefix}{f.name} = {value!r}: {problem}")
+    return out
 
 
 @dataclass
 class TD3Config:
     """TD3 (Fujimoto et al. 2018) as DAC uses it."""
 
-    actor_hidden: tuple[int, ...] = documented((400, 300), "actor MLP hidden sizes, ReLU, tanh output (paper: 400-300)")
-    critic_hidden: tuple[int, ...] = documented((400, 300), "each twin critic's MLP hidden sizes, ReLU (paper: 400-300)")
-    actor_lr: float = documented(1e-3, "actor Adam learning rate (paper: 1e-3)")
-    critic_lr: float = documented(1e-3, "critic Adam learning rate (paper: 1e-3)")
+    actor_hidden: tuple[int, ...] = documented((400, 300), "actor MLP hidden sizes, ReLU, tanh output (paper: 400-300)", check=all_positive)
+    critic_hidden: tuple[int, ...] = documented((400, 300), "each twin critic's MLP hidden sizes, ReLU (paper: 400-300)", check=all_positive)
+    actor_lr: float = documented(1e-3, "actor Adam learning rate (paper: 1e-3)", check=positive)
+    critic_lr: float = documented(1e-3, "critic Adam learning rate (paper: 1e-3)", check=positive)
     actor_lr_decay: float = documented(0.5, "factor applied to the actor learning rate every actor_lr_decay_every steps "
-                                     "(paper: 0.5)")
-    actor_lr_decay_every: int = documented(100_000, "TD3 training steps between actor learning-rate decays (paper: 1e5)")
+                                     "(paper: 0.5)", check=positive)
+    actor_lr_decay_every: int = documented(100_000, "TD3 training steps between actor learning-rate decays (paper: 1e5)", check=positive)
     actor_grad_clip: float = documented(40.0, "global gradient-norm clip of the actor (paper: 40); <= 0 disables")
-    gamma: float = documented(0.99, "discount factor (paper: 0.99)")
-    tau: float = documented(0.005, "Polyak rate of the target networks (TD3: 0.005)")
-    policy_noise: float = documented(0.2, "std of the target-policy smoothing noise (TD3: 0.2)")
-    noise_clip: float = documented(0.5, "clip of the target-policy smoothing noise (TD3: 0.5)")
-    policy_delay: int = documented(2, "critic updates per actor and target update (TD3: 2)")
-    exploration_noise: float = documented(0.1, "std of the Gaussian exploration noise, in [-1, 1] action units (TD3: 0.1)")
-    batch_size: int = documented(100, "TD3 minibatch size (paper: 100)")
+    gamma: float = documented(0.99, "discount factor (paper: 0.99)", check=unit_interval)
+    tau: float = documented(0.005, "Polyak rate of the target networks (TD3: 0.005)", check=unit_interval)
+    policy_noise: float = documented(0.2, "std of the target-policy smoothing noise (TD3: 0.2)", check=non_negative)
+    noise_clip: float = documented(0.5, "clip of the target-policy smoothing noise (TD3: 0.5)", check=non_negative)
+    policy_delay: int = documented(2, "critic updates per actor and target update (TD3: 2)", check=positive)
+    exploration_noise: float = documented(0.1, "std of the Gaussian exploration noise, in [-1, 1] action units (TD3: 0.1)", check=non_negative)
+    batch_size: int = documented(100, "TD3 minibatch size (paper: 100)", check=positive)
     actor_warmup_updates: int = documented(1000, "critic updates before the first actor update; actions stay uniformly "
                                          "random until then (the authors' code: 1000; the paper does not say). "
                                          "Without it the first actor steps, taken on a barely trained critic, "
-                                         "can saturate the tanh output for good")
+                                         "can saturate the tanh output for good", check=non_negative)
     critic_layer_norm: bool = documented(False, "layer normalisation (no learned scale) before every hidden ReLU of the "
                                        "critics; bounds how far Q extrapolates into rarely visited states "
                                        "(Ball et al. 2023); the paper has none")
@@ -60,10 +109,10 @@ class DiscriminatorConfig:
     kind: DiscriminatorKind = documented("gail", "gail: D(s, a) MLP; airl: g(s) + gamma h(s') - h(s) (Fu et al.); "
                                          "fixed: untrained, outputs 0.5 everywhere (ablation)")
     hidden: tuple[int, ...] = documented((100, 100), "discriminator MLP hidden sizes, tanh (paper: 2x100 as in GAIL; the "
-                                             "authors' code used 256-256)")
-    lr: float = documented(1e-3, "discriminator Adam learning rate (paper: 1e-3)")
-    gradient_penalty: float = documented(10.0, "weight lambda of the gradient penalty (paper: 10); 0 disables")
-    batch_size: int = documented(100, "policy and expert minibatch size of each discriminator step (paper: 100)")
+                                             "authors' code used 256-256)", check=all_positive)
+    lr: float = documented(1e-3, "discriminator Adam learning rate (paper: 1e-3)", check=positive)
+    gradient_penalty: float = documented(10.0, "weight lambda of the gradient penalty (paper: 10); 0 disables", check=non_negative)
+    batch_size: int = documented(100, "policy and expert minibatch size of each discriminator step (paper: 100)", check=positive)
 
 
 @dataclass
@@ -74,17 +123,17 @@ class AgentConfig:
                                    "gail = -log(1 - D), logd = log D; env = the environment's reward (plain TD3)")
     absorbing: bool = documented(True, "learn absorbing-state rewards (DAC); off = the classic done mask")
     subsampling: int = documented(20, "keep every N-th expert transition, random offset per trajectory, absorbing "
-                              "ones always (paper MuJoCo: 20; Kuka tasks: 1)")
+                              "ones always (paper MuJoCo: 20; Kuka tasks: 1)", check=positive)
     keep_idle_expert_steps: bool = documented(False, "keep demonstration steps whose action is zero (teleoperation "
                                              "pauses); by default they are dropped from the expert buffer, "
                                              "which otherwise rewards standing still")
     normalize_observations: bool = documented(False, "standardise observations with the expert's mean and std (Orsini "
                                              "et al. 2021); off in the paper")
-    start_steps: int = documented(1000, "uniformly random exploration steps before training starts (paper: 1000)")
+    start_steps: int = documented(1000, "uniformly random exploration steps before training starts (paper: 1000)", check=non_negative)
     schedule: Schedule = documented("episode", "episode: after each episode, as many discriminator then TD3 steps as "
                                        "it had steps (paper); step: updates_per_step of each per env step")
-    updates_per_step: float = documented(1.0, "with schedule=step: discriminator and TD3 steps per environment step")
-    replay_capacity: int = documented(1_000_000, "policy replay buffer size in transitions")
+    updates_per_step: float = documented(1.0, "with schedule=step: discriminator and TD3 steps per environment step", check=positive)
+    replay_capacity: int = documented(1_000_000, "policy replay buffer size in transitions", check=positive)
     td3: TD3Config = field(default_factory=TD3Config, metadata={"help": "TD3 settings"})
     discriminator: DiscriminatorConfig = field(default_factory=DiscriminatorConfig,
                                                metadata={"help": "discriminator settings"})
@@ -113,9 +162,9 @@ def _tuples(d: dict[str, Any]) -> dict[str, Any]:
 class BCConfig:
     """Behavioural cloning baseline: the TD3 actor regressed onto expert actions."""
 
-    hidden: tuple[int, ...] = documented((400, 300), "actor MLP hidden sizes (same as the TD3 actor)")
-    lr: float = documented(1e-3, "Adam learning rate")
-    batch_size: int = documented(100, "minibatch size")
+    hidden: tuple[int, ...] = documented((400, 300), "actor MLP hidden sizes (same as the TD3 actor)", check=all_positive)
+    lr: float = documented(1e-3, "Adam learning rate", check=positive)
+    batch_size: int = documented(100, "minibatch size", check=positive)
     normalize_observations: bool = documented(False, "standardise observations with the expert statistics")
 
 

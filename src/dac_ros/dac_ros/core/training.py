@@ -11,7 +11,7 @@ from typing import Any, Callable
 
 from dac_ros.core.agent import DACAgent
 from dac_ros.core.bc import BCAgent
-from dac_ros.core.config import documented
+from dac_ros.core.config import documented, non_negative, positive
 from dac_ros.core.evaluation import evaluate
 
 Callback = Callable[[dict[str, Any]], None]
@@ -21,11 +21,11 @@ Callback = Callable[[dict[str, Any]], None]
 class LoopConfig:
     """How long to train and how to evaluate."""
 
-    total_steps: int = documented(20_000, "environment steps to train for (BC: gradient steps)")
-    eval_every: int = documented(1_000, "environment steps between evaluations")
-    dense_eval_every: int = documented(250, "environment steps between evaluations before dense_eval_until")
-    dense_eval_until: int = documented(5_000, "evaluate every dense_eval_every steps until this step")
-    eval_episodes: int = documented(50, "evaluation episodes, no exploration noise (paper: 10)")
+    total_steps: int = documented(20_000, "environment steps to train for (BC: gradient steps)", non_negative)
+    eval_every: int = documented(1_000, "environment steps between evaluations", positive)
+    dense_eval_every: int = documented(250, "environment steps between evaluations before dense_eval_until (0: none)", non_negative)
+    dense_eval_until: int = documented(5_000, "evaluate every dense_eval_every steps until this step", non_negative)
+    eval_episodes: int = documented(50, "evaluation episodes, no exploration noise (paper: 10)", positive)
     eval_seed: int = documented(1_000_000, "evaluation episode i resets with seed eval_seed + i (same starts each time)")
     train_seed: int = documented(0, "training episode k resets with seed train_seed + k")
 
@@ -45,14 +45,18 @@ class TrainingLoop:
     Callbacks (all optional) receive one flat dict each:
     ``on_episode`` after every training episode (its return, success, length and the
     update statistics), ``on_eval`` after every evaluation, ``on_progress`` with the
-    environment step count after every step.
+    environment step count after every step, ``on_boundary`` (no argument) between
+    episodes, once the episode's updates and any evaluation are done: the point where a
+    checkpoint resumes exactly as if training had never stopped.
     """
 
     def __init__(self, agent: DACAgent, env: Any, eval_env: Any, cfg: LoopConfig,
                  on_episode: Callback | None = None, on_eval: Callback | None = None,
-                 on_progress: Callable[[int], None] | None = None):
+                 on_progress: Callable[[int], None] | None = None,
+                 on_boundary: Callable[[], None] | None = None):
         self.agent, self.env, self.eval_env, self.cfg = agent, env, eval_env, cfg
         self.on_episode, self.on_eval, self.on_progress = on_episode, on_eval, on_progress
+        self.on_boundary = on_boundary
         self.evaluations: list[dict[str, Any]] = []
 
     def evaluate(self) -> dict[str, Any]:
@@ -94,6 +98,8 @@ class TrainingLoop:
             if agent.env_steps >= next_eval or agent.env_steps >= cfg.total_steps:
                 self.evaluate()
                 next_eval = next_eval_step(agent.env_steps, cfg)
+            if self.on_boundary:
+                self.on_boundary()
         return self.evaluations
 
 

@@ -1,0 +1,33 @@
+"""The liveness rule every exchange with a peer follows, as settings shared by the nodes.
+
+Whatever waits for a peer (a transition after a command, a reset answer, a pose stream)
+has a timeout, a warning that names what it waits for and from whom, and a recovery:
+the command is sent again, the reset asked again; an episode that cannot be continued
+(a lost step, a simulator that restarted) is ended as *aborted*, never merged with
+another and never saved as complete. A peer silent for ``peer_timeout`` is gone for
+good: the node says so and exits 1 (after saving what it has).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dac_ros.core.config import documented, non_negative, positive
+
+
+@dataclass
+class LivenessConfig:
+    """Timeouts and retries of every wait for a simulator."""
+
+    reply_timeout: float = documented(5.0, "Seconds to wait for a reset_episode answer before asking again.", positive)
+    step_timeout: float = documented(2.0, "Seconds without the awaited transition before acting on it (the learner "
+                                     "sends its command again; the recorder warns, then aborts the episode after "
+                                     "step_retries more such periods).", positive)
+    step_retries: int = documented(3, "Times the step_timeout may pass for one step before the episode is aborted "
+                                   "and the simulator reset.", non_negative)
+    peer_timeout: float = documented(60.0, "Seconds without any transition or reset answer from a simulator after "
+                                     "which it counts as gone for good: the node saves its work, says so and exits "
+                                     "1. 0 = wait forever.", non_negative)
+
+
+class PeerGone(RuntimeError):
+    """A peer was silent for longer than ``peer_timeout``; the message names it."""

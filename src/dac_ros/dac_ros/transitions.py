@@ -1,0 +1,87 @@
+"""Transitions at the door: the checks every received step passes before it reaches a
+buffer, a bag or physics, and the assembly of steps into episodes (ROS-free).
+
+A step is ``(episode_id, step, observation, action, next_observation, terminated,
+truncated)``; :func:`step_problem` says what is wrong with one, if anything, and
+:class:`EpisodeAssembler` builds whole episodes from a stream of them (the learner's
+live ``demonstrations`` topic), dropping an episode whose steps do not run 0, 1, 2, ...
+Rejections are counted by reason, for the user to see.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+ACTION_BOUND = 1.0 + 1e-6
+
+
+class Rejected(ValueError):
+    """A step that must not be used; ``reason`` is a short key for counting, the message says more."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+def as_vector(value: Any, size: int, what: str) -> np.ndarray:
+    """``value`` as a float32 vector of ``size`` finite entries, else :class:`Rejected`."""
+    array = np.asarray(value, dtype=np.float32).reshape(-1)
+    if array.shape != (size,):
+        raise Rejected("shape", f"{what} has {array.size} entries, expected {size}")
+    if not np.all(np.isfinite(array)):
+        raise Rejected("non_finite", f"{what} holds NaN or inf")
+    return array
+
+
+def checked_step(obs: Any, action: Any, next_obs: Any, obs_dim: int, act_dim: int,
+                 action_bound: float | None = ACTION_BOUND) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The step's arrays, checked: sizes, finiteness, and actions within ``action_bound``."""
+    o = as_vector(obs, obs_dim, "observation")
+    a = as_vector(action, act_dim, "action")
+    n = as_vector(next_obs, obs_dim, "next observation")
+    if action_bound is not None and np.any(np.abs(a) > action_bound):
+        raise Rejected("action_range", f"action {a.tolist()} is outside [-1, 1]")
+    return o, a, n
+
+
+@dataclass
+class EpisodeAssembler:
+    """Collects steps per episode id into :class:`~dac_ros.core.episodes.Episode` objects."""
+
+    obs_dim: int
+    act_dim: int
+    max_open: int = 64
+    rejected: Counter = field(default_factory=Counter)
+    _open: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = field(default_factory=dict)
+
+    def add(self, episode_id: int, step: int, obs: Any, action: Any, next_obs: Any, terminated: bool,
+            truncated: bool) -> Any:
+        """Add one step; returns the finished Episode on its last step, else ``None``.
+        Raises :class:`Rejected` (and counts it) for a bad step or one out of order."""
+        from dac_ros.core.episodes import Episode
+
+        try:
+            o, a, n = checked_step(obs, action, next_obs, self.obs_dim, self.act_dim)
+            steps = self._open.get(int(episode_id))
+            expected = 0 if steps is None else len(steps)
+            if int(step) != expected:
+                self._open.pop(int(episode_id), None)
+                raise Rejected("step_order", f"episode {episode_id}: step {step} arrived, expected {expected}; "
+                                             "the episode is dropped")
+        except Rejected as error:
+            self.rejected[error.reason] += 1
+            raise
+        if steps is None:
+            if len(self._open) >= self.max_open:  # forget the oldest unfinished episode
+                self._open.pop(next(iter(self._open)))
+            steps = self._open[int(episode_id)] = []
+        steps.append((o, a, n))
+        if not (terminated or truncated):
+            return None
+        del self._open[int(episode_id)]
+        return Episode(observations=np.stack([s[0] for s in steps]), actions=np.stack([s[1] for s in steps]),
+                       next_observations=np.stack([s[2] for s in steps]), terminated=bool(terminated),
+                       truncated=not bool(terminated))
