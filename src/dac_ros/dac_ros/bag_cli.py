@@ -187,6 +187,13 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("-o", "--output", required=True, help="output .npz path")
     _filters(export)
     export.set_defaults(func=cmd_export)
+    verify = sub.add_parser("verify", help="check bags: checksums, steps, values, metadata vs content")
+    verify.add_argument("paths", nargs="+", help="bags, session directories or globs")
+    verify.set_defaults(func=cmd_verify)
+    clean = sub.add_parser("clean", help="list, then remove, the .partial bags a crash left behind")
+    clean.add_argument("paths", nargs="+", help="session directories, .partial bags or globs")
+    clean.add_argument("--dry-run", action="store_true", help="only list what would be removed")
+    clean.set_defaults(func=cmd_clean)
     add_play_command(sub)
     return parser
 

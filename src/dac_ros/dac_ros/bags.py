@@ -189,7 +189,16 @@ class TopicQos:
 
 
 def _yaml(data: Any) -> str:
-    return yaml.safe_dump(data, sort_keys=False, default_flow_style=False)
+    return yaml.dump(data, Dumper=_YAML_DUMPER, sort_keys=False, default_flow_style=False)
+
+
+def _load_yaml(text: str) -> Any:
+    return yaml.load(text, Loader=_YAML_LOADER)
+
+
+# libyaml's parser when PyYAML has it: the pure-Python one takes ~40 ms for one bag's metadata.
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_YAML_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
 
 # --------------------------------------------------------------------------- writing
@@ -528,7 +537,7 @@ def remove_partial_bags(partials: Iterable[Path]) -> tuple[list[Path], list[Path
 
 def _bag_information(path: Path) -> dict[str, Any]:
     try:
-        info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        info = _load_yaml((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
         if not isinstance(info, dict):
             raise TypeError("rosbag2_bagfile_information is not a mapping")
     except (OSError, KeyError, TypeError, yaml.YAMLError) as error:
@@ -552,13 +561,25 @@ class FileCheck:
     file: Path
     checksums: list[str]                 # e.g. ["mcap chunk CRCs", ...]; empty: nothing to check against
     problem: str | None                  # None: every stored checksum matches
-    embedded_metadata: dict[str, Any] | None = None   # the copy of the bag information inside the file
+    embedded_text: str | None = None     # the copy of the bag information inside the file (YAML), if any
+
+    @property
+    def embedded_metadata(self) -> dict[str, Any] | None:
+        """The copy of the bag information the data file holds, parsed; None if absent or unreadable."""
+        try:
+            loaded = _load_yaml(self.embedded_text) if self.embedded_text else None
+        except yaml.YAMLError:
+            return None
+        return loaded if isinstance(loaded, dict) else None
 
 
-def check_files(path: Path | str) -> list[FileCheck]:
-    """Check the checksums of every data file of the bag at ``path`` (mcap CRCs, sqlite3 digests)."""
+def check_files(path: Path | str, info: dict[str, Any] | None = None) -> list[FileCheck]:
+    """Check the checksums of every data file of the bag at ``path`` (mcap CRCs, sqlite3 digests).
+
+    ``info``: the bag's metadata.yaml information, if already read.
+    """
     path = Path(path)
-    info = _bag_information(path)
+    info = info if info is not None else _bag_information(path)
     checks = []
     for file in _data_files(path, info):
         if not file.is_file():
@@ -566,14 +587,8 @@ def check_files(path: Path | str) -> list[FileCheck]:
         elif file.suffix == ".mcap":
             result = check_mcap(file)
             names = {"chunk": "chunk CRCs", "data": "data section CRC", "summary": "summary CRC"}
-            embedded = None
-            if "rosbag2" in result.metadata:
-                try:
-                    embedded = yaml.safe_load(result.metadata["rosbag2"].get("serialized_metadata", ""))
-                except yaml.YAMLError:
-                    embedded = None
             checks.append(FileCheck(file, [f"mcap {names[k]}" for k in sorted(result.checksums)], result.problem,
-                                    embedded if isinstance(embedded, dict) else None))
+                                    result.metadata.get("rosbag2", {}).get("serialized_metadata")))
         elif file.suffix == ".db3":
             checks.append(_check_db3(file))
         else:
@@ -583,29 +598,34 @@ def check_files(path: Path | str) -> list[FileCheck]:
 
 def _check_db3(file: Path) -> FileCheck:
     sidecar = file.with_name(file.name + DIGEST_SUFFIX)
-    embedded = None
-    try:
-        with sqlite3.connect(f"file:{file}?mode=ro", uri=True) as db:
-            row = db.execute("SELECT metadata FROM metadata ORDER BY id DESC LIMIT 1").fetchone()
-        loaded = yaml.safe_load(row[0]) if row else None
-        embedded = loaded if isinstance(loaded, dict) else None
-    except (sqlite3.Error, yaml.YAMLError):
-        pass
     if not sidecar.is_file():
-        return FileCheck(file, [], None, embedded)
+        return FileCheck(file, [], None, _db3_metadata(file))
     try:
         expected = sidecar.read_text().split()[0]
     except (OSError, IndexError):
-        return FileCheck(file, ["SHA-256 digest"], f"its digest file {sidecar.name} is unreadable", embedded)
+        return FileCheck(file, ["SHA-256 digest"], f"its digest file {sidecar.name} is unreadable")
     if _sha256(file) != expected:
-        return FileCheck(file, ["SHA-256 digest"], f"does not match its SHA-256 digest ({sidecar.name})", embedded)
-    return FileCheck(file, ["SHA-256 digest"], None, embedded)
+        return FileCheck(file, ["SHA-256 digest"], f"does not match its SHA-256 digest ({sidecar.name})")
+    return FileCheck(file, ["SHA-256 digest"], None, _db3_metadata(file))
 
 
-def _refuse_damaged(path: Path) -> list[str]:
+def _db3_metadata(file: Path) -> str | None:
+    """The bag information a rosbag2 sqlite3 file keeps in its metadata table (schema 4+), if any."""
+    try:
+        db = sqlite3.connect(f"file:{file}?mode=ro", uri=True)
+        try:
+            row = db.execute("SELECT metadata FROM metadata ORDER BY id DESC LIMIT 1").fetchone()
+        finally:
+            db.close()
+    except sqlite3.Error:
+        return None
+    return str(row[0]) if row else None
+
+
+def _refuse_damaged(path: Path, info: dict[str, Any]) -> list[str]:
     """Raise BagError for the first data file of ``path`` whose checksum fails; return the checksums found."""
     found = []
-    for check in check_files(path):
+    for check in check_files(path, info):
         if check.problem is not None:
             raise BagError(f"{check.file}: {check.problem}; not reading this bag")
         found += check.checksums
@@ -702,7 +722,7 @@ def read_bag(path: Path | str) -> BagContents:
     path = Path(path)
     info = _bag_information(path)
     storage, metadata = str(info.get("storage_identifier", "")), _custom_data(info)
-    checksums = _refuse_damaged(path)
+    checksums = _refuse_damaged(path, info)
     messages = _read_messages(path)
 
     episodes, incomplete = [], 0
@@ -906,7 +926,7 @@ def verify_bag(path: Path | str) -> list[str]:
     path = Path(path)
     try:
         info = _bag_information(path)
-        checks = check_files(path)
+        checks = check_files(path, info)
     except BagError as error:
         return [str(error)]
     problems = [f"{c.file.name}: {c.problem}" for c in checks if c.problem is not None]
