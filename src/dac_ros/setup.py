@@ -26,6 +26,8 @@ setup(
             "dac_bag = dac_ros.bag_cli:main",
             "demo_recorder = dac_ros.demo_recorder_node:main",
             "synthetic_teleop = dac_ros.synthetic_teleop_node:main",
+            "device_teleop = dac_ros.device_teleop_node:main",
+            "keyboard_teleop = dac_ros.keyboard_teleop_node:main",
             "dac_learner = dac_ros.dac_learner_node:main",
         ],
     },
