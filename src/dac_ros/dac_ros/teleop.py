@@ -45,6 +45,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dac_ros.core.config import documented, non_negative, positive
+
 
 class Rejection(str, enum.Enum):
     """Why a pose sample was rejected."""
@@ -68,22 +70,22 @@ class TickStatus(str, enum.Enum):
 class TeleopConfig:
     """Parameters of the pose-to-displacement mapping (all SI units)."""
 
-    scale: float = 1.0
-    """Robot metres per controller metre."""
-    device_to_robot_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """Rotation from the controller's tracking frame to the robot base frame, as roll, pitch, yaw (rad)."""
-    max_step: float = 0.03
-    """Largest displacement sent in one control tick (m); longer ones are clipped in norm."""
-    deadband: float = 0.0005
-    """Per-tick displacements shorter than this (m) are sent as zero (jitter filter)."""
-    smoothing_tau: float = 0.02
-    """Time constant (s) of the low-pass filter on the controller position; 0 disables it."""
-    tracking_loss_jump: float = 0.15
-    """A jump between consecutive samples longer than this (m) is treated as tracking loss."""
-    stale_timeout: float = 0.1
-    """With no accepted sample for this long (s), ticks send zero displacement."""
-    quaternion_tolerance: float = 0.05
-    """Samples whose quaternion norm differs from 1 by more than this are rejected."""
+    scale: float = documented(1.0, "Robot metres per controller metre.", positive)
+    device_to_robot_rpy: tuple[float, float, float] = documented(
+        (0.0, 0.0, 0.0), "Rotation from the controller's tracking frame to the robot base frame: roll, pitch, yaw "
+                         "(rad); v_robot = Rz(yaw) Ry(pitch) Rx(roll) v_controller.")
+    max_step: float = documented(0.03, "Largest displacement per control tick (m); longer ones are clipped in norm.",
+                                 positive)
+    deadband: float = documented(0.0005, "Per-tick displacements shorter than this (m) are sent as zero (jitter "
+                                         "filter).", non_negative)
+    smoothing_tau: float = documented(0.02, "Time constant (s) of the low-pass filter on the controller position; "
+                                            "0 = off.", non_negative)
+    tracking_loss_jump: float = documented(0.15, "A jump between consecutive samples longer than this (m) is "
+                                                 "tracking loss.", positive)
+    stale_timeout: float = documented(0.1, "No accepted pose for this long (s) means the stream stopped: zero "
+                                           "displacement.", positive)
+    quaternion_tolerance: float = documented(0.05, "Poses whose quaternion norm is off 1 by more than this are "
+                                                   "rejected.", positive)
 
     def __post_init__(self) -> None:
         for name in ("scale", "max_step", "tracking_loss_jump", "stale_timeout", "quaternion_tolerance"):

@@ -1,0 +1,371 @@
+"""The demonstration recorder's episode state machine, free of ROS.
+
+``demo_recorder`` feeds :class:`EpisodeRecording` what arrives (reset answers,
+transitions, episode summaries, the teleop messages to record) and the time, and
+carries out what it returns (:class:`RequestReset`, :class:`Log`). Everything that
+decides what goes into a bag lives here, so it is tested without a ROS graph.
+
+One episode, one bag::
+
+    IDLE --start--> RESETTING --answer--> RECORDING --last step--> ENDING --summary--> saved
+                       ^  (asked again after reply_timeout)  |           (or after 1 s without)
+                       +---------------- aborted <-----------+
+
+A step enters the bag only if it belongs to the episode the reset answered with, comes
+in order (0, 1, 2, ...) and has finite values of the right sizes; rejected steps are
+counted. The episode is *aborted* (its bag deleted, never saved as complete) when it
+cannot be whole: a step was lost (a gap), the simulator restarted (its episode ids or
+step numbers went back, or its reset service vanished), it ended the episode without
+a last step, or no step came for ``step_timeout x (step_retries + 1)`` seconds. A
+saved bag's metadata is derived from what was written: its length is the number of
+transitions in it, its success the last step's (or the simulator's summary, when that
+agrees on the length).
+"""
+from __future__ import annotations
+
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from enum import Enum
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from dac_ros.core.config import documented, non_negative, one_of, positive
+from dac_ros.liveness import LivenessConfig, PeerGone
+from dac_ros.transitions import Rejected, checked_step
+
+TRANSITION_TYPE = "dac_msgs/msg/Transition"
+SUMMARY_TYPE = "dac_msgs/msg/EpisodeSummary"
+SUMMARY_WAIT_S = 1.0
+MAX_HELD = 1000
+ACT_DIM = 3
+
+
+def _topic_name(value: str) -> str | None:
+    return None if value and " " not in value else "must be a non-empty topic name"
+
+
+def _session_name(value: str) -> str | None:
+    if value == "":
+        return None
+    from dac_ros.bags import safe_name
+
+    try:
+        safe_name(value, "session name")
+    except ValueError as error:
+        return str(error)
+    return None
+
+
+@dataclass
+class RecorderSettings:
+    """The ``demo_recorder`` node's own settings (its teleop mapping is a TeleopConfig, its
+    waits a LivenessConfig: the node's parameters are derived from all three)."""
+
+    pose_topic: str = documented("controller_pose", "Controller pose topic (geometry_msgs/PoseStamped).", _topic_name)
+    clutch_topic: str = documented("controller_clutch", "Clutch topic (std_msgs/Bool); motion counts only while "
+                                                        "true.", _topic_name)
+    control_rate: float = documented(10.0, "Command rate in Hz; set it to the simulator's control rate.", positive)
+    output_dir: str = documented("demos", "Directory holding recording sessions.", lambda v: None if v else
+                                 "must not be empty")
+    session: str = documented("", "Session name (a folder of episode bags); empty = demos_<UTC date-time>. "
+                                  "An existing session is continued, never overwritten.", _session_name)
+    storage: str = documented("mcap", "Bag storage: mcap or sqlite3.", one_of("mcap", "sqlite3"))
+    operator: str = documented("anonymous", "Name of the person demonstrating, stored in each episode's metadata.")
+    task: str = documented("", "Task for the simulator's ResetEpisode (empty = the simulator's current task).")
+    num_episodes: int = documented(0, "Stop recording after this many completed episodes (0 = no limit).",
+                                   non_negative)
+    auto_start: bool = documented(True, "Start an episode as soon as the simulator is up, and the next after each "
+                                        "end.")
+    exit_when_done: bool = documented(False, "Shut the node down once num_episodes episodes are recorded.")
+    reset_seed: int = documented(-1, "Seed of the first episode's ResetEpisode (-1 = the simulator's own stream); "
+                                     "episode k uses reset_seed + k.")
+
+
+class State(Enum):
+    IDLE = "idle"
+    RESETTING = "resetting"
+    RECORDING = "recording"
+    ENDING = "ending"          # the last step is in; waiting for the simulator's summary
+
+
+@dataclass(frozen=True)
+class RequestReset:
+    """Call the simulator's reset_episode with these fields."""
+
+    task: str
+    seed: int
+
+
+@dataclass(frozen=True)
+class Log:
+    level: str                 # info | warning | error
+    key: str                   # for throttling
+    text: str
+
+
+Output = RequestReset | Log
+
+
+@dataclass
+class _Episode:
+    index: int
+    episode_id: int
+    target: int
+    obs_dim: int
+    writer: Any
+    started_wall: float
+    started: float
+    steps: int = 0
+    last_step_at: float = 0.0
+    ending: dict[str, Any] | None = None
+    got_first_step: bool = False
+    rejected: Counter = field(default_factory=Counter)
+
+
+class EpisodeRecording:
+    """Episodes of one recording session, each into its own bag (see the module docstring).
+
+    Args:
+        session_dir: the session folder (episode bags go inside).
+        settings: what to record and how many.
+        liveness: timeouts and retries.
+        open_writer: ``path -> writer`` with ``write(topic, msgtype, stamp_ns, data)``,
+            ``close(metadata) -> Path``, ``discard()`` (``dac_ros.bags.EpisodeBagWriter``).
+        topics: ``{"transition": ..., "summary": ...}``: the resolved names steps are recorded under.
+        pose_rejections: the teleop mapper's rejection counts so far (put into each bag's metadata).
+        layout_version: the observation layout version recorded in the metadata.
+    """
+
+    def __init__(self, session_dir: Path, settings: RecorderSettings, liveness: LivenessConfig,
+                 open_writer: Callable[[Path], Any], topics: dict[str, str],
+                 pose_rejections: Callable[[], dict[str, int]] = dict, layout_version: int = 0,
+                 first_index: int = 0):
+        self.session_dir, self.s, self.live = Path(session_dir), settings, liveness
+        self.open_writer, self.topics = open_writer, topics
+        self.pose_rejections, self.layout_version = pose_rejections, layout_version
+        self.state = State.IDLE
+        self.index = first_index
+        self.completed = 0
+        self.aborted: Counter = Counter()
+        self.rejected: Counter = Counter()   # over the whole session
+        self.episode: _Episode | None = None
+        self.held: list[tuple] = []
+        self.reset_sent_at = 0.0
+        self.last_id_seen: int | None = None  # the simulator's newest episode id seen in a transition
+        self.sim_seen_at: float | None = None  # the simulator's service last seen available
+        self._poses_at_start: dict[str, int] = {}
+
+    # ------------------------------------------------------------------ queries
+    def done(self) -> bool:
+        return self.s.num_episodes > 0 and self.completed >= self.s.num_episodes
+
+    def recording(self) -> bool:
+        """Teleop messages go into the bag (an episode is open and its last step not yet in)."""
+        return self.state is State.RECORDING
+
+    # ------------------------------------------------------------------ episodes
+    def start(self, now: float, sim_available: bool) -> tuple[bool, str, list[Output]]:
+        """Ask for a new episode. Returns (accepted, message, outputs)."""
+        if self.state is State.RESETTING:
+            return False, "a reset is already under way", []
+        if self.episode is not None:
+            return False, "an episode is already being recorded", []
+        if not sim_available:
+            return False, "the simulator's reset_episode service is not available", []
+        self.state, self.reset_sent_at, self.held = State.RESETTING, now, []
+        seed = -1 if self.s.reset_seed < 0 else self.s.reset_seed + self.index
+        return True, "resetting the simulator", [RequestReset(self.s.task, seed)]
+
+    def on_reset_answer(self, now: float, success: bool, episode_id: int, target: int, observation: Any,
+                        message: str = "") -> list[Output]:
+        if self.state is not State.RESETTING:
+            return []
+        held, self.held = self.held, []
+        self.state = State.IDLE
+        if not success:
+            return [Log("error", "reset", f"reset_episode failed: {message or 'no answer'}")]
+        obs = np.asarray(observation, dtype=np.float32).reshape(-1)
+        if obs.size == 0 or not np.all(np.isfinite(obs)):
+            return [Log("error", "reset", "reset_episode answered with an empty or non-finite observation")]
+        name = f"episode_{self.index:06d}"
+        writer = self.open_writer(self.session_dir / name)
+        self.episode = _Episode(self.index, int(episode_id), int(target), obs.size, writer, time.time(), now,
+                                last_step_at=now)
+        self._poses_at_start = dict(self.pose_rejections())
+        self.state = State.RECORDING
+        outputs: list[Output] = [Log("info", "start", f"recording {name}: simulator episode {episode_id}, "
+                                                      f"target {target}")]
+        for args in held:
+            outputs += self.on_transition(*args)
+        return outputs
+
+    def on_transition(self, now: float, data: bytes, episode_id: int, step: int, observation: Any, action: Any,
+                      next_observation: Any, terminated: bool, truncated: bool, reward: float) -> list[Output]:
+        if self.state is State.RESETTING:
+            # The new episode's first steps can overtake the reset's answer: hold them.
+            if len(self.held) < MAX_HELD:
+                self.held.append((now, data, episode_id, step, observation, action, next_observation, terminated,
+                                  truncated, reward))
+            return []
+        ep = self.episode
+        if self.state is not State.RECORDING or ep is None:
+            self.last_id_seen = max(int(episode_id), self.last_id_seen or 0)
+            return []
+        try:
+            checked_step(observation, action, next_observation, ep.obs_dim, ACT_DIM)
+            if not np.isfinite(reward):
+                raise Rejected("non_finite", "reward is NaN or inf")
+        except Rejected as error:
+            return self._reject(error.reason, f"rejected a transition: {error}")
+        if episode_id != ep.episode_id:
+            if episode_id < ep.episode_id and not ep.got_first_step:
+                return []  # an earlier episode's step still in flight
+            return self._abort(now, "restarted", f"a step of simulator episode {episode_id} arrived while "
+                                                 f"recording episode {ep.episode_id} (the simulator restarted or "
+                                                 "was reset by someone else)")
+        if step < ep.steps:
+            if step == 0:
+                return self._abort(now, "restarted", f"step 0 of episode {episode_id} arrived again (the simulator "
+                                                     "restarted)")
+            return self._reject("duplicate", f"rejected a transition: step {step} again (expected {ep.steps})")
+        if step > ep.steps:
+            return self._abort(now, "lost_step", f"step {step} arrived, expected {ep.steps} (a transition was "
+                                                 "lost; the bag would have a gap)")
+        ep.writer.write(self.topics["transition"], TRANSITION_TYPE, time.time_ns(), data)
+        ep.steps += 1
+        ep.got_first_step, ep.last_step_at = True, now
+        self.last_id_seen = int(episode_id)
+        if terminated or truncated:
+            self.state = State.ENDING
+            ep.ending = {"deadline": now + SUMMARY_WAIT_S, "terminated": bool(terminated),
+                         "ended_by": "terminated" if terminated else "truncated"}
+        return []
+
+    def on_summary(self, now: float, data: bytes, episode_id: int, success: bool, target: int,
+                   length: int) -> list[Output]:
+        ep = self.episode
+        if ep is None or episode_id != ep.episode_id or self.state not in (State.RECORDING, State.ENDING):
+            return []
+        if self.state is State.RECORDING:
+            return self._abort(now, "ended_early", f"the simulator ended episode {episode_id} after {length} steps "
+                                                   f"before its last step reached the recorder")
+        ep.writer.write(self.topics["summary"], SUMMARY_TYPE, time.time_ns(), data)
+        assert ep.ending is not None
+        ep.ending["summary"] = {"success": bool(success), "target": int(target), "length": int(length)}
+        return self._finish(now)
+
+    def record(self, topic: str, msgtype: str, data: bytes) -> None:
+        """A teleop message (pose, clutch, command): into the bag while an episode is recording."""
+        if self.state is State.RECORDING and self.episode is not None:
+            self.episode.writer.write(topic, msgtype, time.time_ns(), data)
+
+    def stop(self, now: float, summary: Callable[[int, int, int], bytes]) -> tuple[bool, str, list[Output]]:
+        """The operator ends the episode: keep it as a cut one. ``summary(episode_id, target, length)``
+        gives the EpisodeSummary to store with it (success false), so readers know it ended."""
+        ep = self.episode
+        if ep is None or self.state is not State.RECORDING:
+            return False, "no episode is being recorded", []
+        if ep.steps == 0:
+            return False, "the episode has no step yet: discard it instead", []
+        ep.writer.write(self.topics["summary"], SUMMARY_TYPE, time.time_ns(), summary(ep.episode_id, ep.target,
+                                                                                       ep.steps))
+        ep.ending = {"terminated": False, "ended_by": "operator",
+                     "summary": {"success": False, "target": ep.target, "length": ep.steps}}
+        name = f"episode_{ep.index:06d}"
+        return True, f"kept {name} as a cut episode", self._finish(now)
+
+    def discard(self) -> tuple[bool, str]:
+        ep = self.episode
+        if ep is None:
+            return False, "no episode is being recorded"
+        ep.writer.discard()
+        self.episode, self.state = None, State.IDLE
+        return True, f"discarded episode_{ep.index:06d}"
+
+    def close(self) -> str | None:
+        """On shutdown the episode in progress is incomplete: it is discarded, never half-saved."""
+        if self.episode is None:
+            return None
+        ok, message = self.discard()
+        return message if ok else None
+
+    # ------------------------------------------------------------------ time
+    def tick(self, now: float, sim_available: bool) -> list[Output]:
+        """Liveness and auto-start; raises PeerGone when the simulator has been gone for peer_timeout."""
+        live = self.live
+        outputs: list[Output] = []
+        if sim_available:
+            self.sim_seen_at = now
+        elif self.sim_seen_at is not None and live.peer_timeout > 0 and now - self.sim_seen_at > live.peer_timeout:
+            raise PeerGone(f"the simulator's reset_episode service has been gone for {now - self.sim_seen_at:.0f} s "
+                           f"(peer_timeout {live.peer_timeout:g} s)")
+        ep = self.episode
+        if self.state is State.RESETTING and now - self.reset_sent_at > live.reply_timeout:
+            self.state, self.held = State.IDLE, []
+            outputs.append(Log("warning", "reset-timeout", f"no answer from reset_episode within "
+                                                           f"{live.reply_timeout:g} s; asking again"))
+        elif self.state is State.RECORDING and ep is not None:
+            silent = now - ep.last_step_at
+            if not sim_available and self.sim_seen_at is not None and now - self.sim_seen_at > live.step_timeout:
+                return self._abort(now, "simulator_gone", "the simulator's reset_episode service disappeared")
+            if silent > live.step_timeout * (live.step_retries + 1):
+                return self._abort(now, "no_step", f"no transition for {silent:.1f} s")
+            if silent > live.step_timeout:
+                outputs.append(Log("warning", "step-timeout", f"no transition of episode {ep.episode_id} for "
+                                                              f"{silent:.1f} s (step {ep.steps} awaited)"))
+        elif self.state is State.ENDING and ep is not None and ep.ending and now > ep.ending["deadline"]:
+            outputs.append(Log("warning", "no-summary", "no EpisodeSummary for the finished episode; closing it "
+                                                        "without one"))
+            outputs += self._finish(now)
+        if self.state is State.IDLE and self.episode is None and self.s.auto_start and not self.done():
+            if sim_available:
+                outputs += self.start(now, sim_available)[2]
+        return outputs
+
+    # ------------------------------------------------------------------ endings
+    def _reject(self, reason: str, text: str) -> list[Output]:
+        self.rejected[reason] += 1
+        if self.episode is not None:
+            self.episode.rejected[reason] += 1
+        return [Log("warning", f"reject-{reason}", text)]
+
+    def _abort(self, now: float, reason: str, text: str) -> list[Output]:
+        ep = self.episode
+        assert ep is not None
+        ep.writer.discard()
+        self.episode, self.state = None, State.IDLE
+        self.aborted[reason] += 1
+        return [Log("warning", f"abort-{reason}", f"{text}: episode_{ep.index:06d} aborted after {ep.steps} steps "
+                                                  "and deleted; the next episode starts afresh")]
+
+    def _finish(self, now: float) -> list[Output]:
+        ep = self.episode
+        assert ep is not None and ep.ending is not None
+        summary = ep.ending.get("summary")
+        agrees = summary is not None and summary["length"] == ep.steps
+        success = summary["success"] if agrees else ep.ending["terminated"]
+        poses = self.pose_rejections()
+        metadata = {
+            "task": self.s.task, "operator": self.s.operator, "episode_id": ep.episode_id,
+            "observation_layout": self.layout_version,
+            "target": summary["target"] if agrees else ep.target, "success": bool(success), "length": ep.steps,
+            "ended_by": ep.ending["ended_by"],
+            "started_at_utc": datetime.fromtimestamp(ep.started_wall, timezone.utc).isoformat(),
+            "duration_s": f"{now - ep.started:.3f}",
+            **{f"rejected_{k}": poses.get(k, 0) - self._poses_at_start.get(k, 0) for k in poses},
+            **{f"rejected_transitions_{k}": v for k, v in ep.rejected.items()},
+        }
+        path = ep.writer.close(metadata)
+        self.episode, self.state = None, State.IDLE
+        self.index += 1
+        self.completed += 1
+        outputs: list[Output] = [Log("info", "saved", f"saved {Path(path).name}: {ep.steps} steps, "
+                                                      f"success={metadata['success']}")]
+        if summary is not None and not agrees:
+            outputs.append(Log("warning", "summary", f"the simulator's summary says {summary['length']} steps, "
+                                                     f"the bag holds {ep.steps}: the metadata follows the bag"))
+        return outputs
