@@ -150,8 +150,8 @@ def export(args: argparse.Namespace) -> int:
         returns.append(float(np.sum(rows["rewards"])))
         print(f"trajectory {i}: {len(rows['rewards'])} steps, return {returns[-1]:.1f}", flush=True)
     lengths = np.array([len(r) for r in arrays["rewards"]], dtype=np.int64)
-    DATA.mkdir(parents=True, exist_ok=True)
-    target = DATA / f"{args.task}.npz"
+    args.out.mkdir(parents=True, exist_ok=True)
+    target = args.out / f"{args.task}.npz"
     np.savez_compressed(target, lengths=lengths, terminated=np.array(terminated), truncated=np.array(truncated),
                         **{k: np.concatenate(v) for k, v in arrays.items()})
     rand = evaluate(env, random_policy(env.action_space.shape[0], args.demo_seed), 10, args.demo_seed)
@@ -168,7 +168,8 @@ def export(args: argparse.Namespace) -> int:
                    "trained_env_steps": evals[-1]["env_steps"],
                    "settings": dataclasses.asdict(expert_config())},
         "command": f"python benchmarks/mujoco_experts.py export --task {args.task} --seed {args.seed} "
-                   f"--trajectories {args.trajectories} --demo-seed {args.demo_seed}",
+                   f"--trajectories {args.trajectories} --demo-seed {args.demo_seed}"
+                   + ("" if args.out == DATA else f" --out {args.out}"),
         "demo_reset_seeds": [args.demo_seed, args.demo_seed + args.trajectories - 1],
         "revision": revision, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
     }
@@ -192,6 +193,7 @@ def main() -> int:
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--trajectories", type=int, default=25)
     e.add_argument("--demo-seed", type=int, default=2_000_000)
+    e.add_argument("--out", type=Path, default=DATA, help="folder of the .npz and .json (default: data/mujoco)")
     args = parser.parse_args()
     return {"train": train, "status": status, "export": export}[args.command](args)
 
