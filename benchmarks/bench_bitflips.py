@@ -207,9 +207,10 @@ def main() -> int:
                    f"--baseline-trials {args.baseline_trials} --seed {args.seed}")
         body = (f"`{command}` ({elapsed:.0f} s). One Kuka-Reach recorder episode ({len(messages)} messages: "
                 f"{int(metadata['length'])} transitions, their commands, a {POSE_HZ} Hz controller pose stream "
-                "from the synthetic operator, the clutch, the summary), written three ways; each trial flips k distinct random bits in a copy of "
-                "the data file and loads it with `read_bag`, as the learner and `dac_bag` do. *Identical*: "
-                "the decoded episodes equal the original's; *silent*: they loaded and differ.\n\n" + table
+                "from the synthetic operator, the clutch, the summary), written three ways; each trial flips "
+                "k distinct random bits in a copy of the data file and loads it with `read_bag`, as the learner "
+                "and `dac_bag` do. *Identical*: the decoded episodes equal the original's; *silent*: they "
+                "loaded and differ.\n\n" + table
                 + "\n\nEpisodeBagWriter's mcap files store every MCAP CRC (chunks, data section, summary) and its "
                 "sqlite3 files a SHA-256 beside them; `read_bag` checks them before decoding, so every flip is "
                 "refused, also those the episodes would not have noticed (in a pose message, say): the bag is "

@@ -52,7 +52,6 @@ import fcntl
 import functools
 import glob
 import hashlib
-import math
 import os
 import shutil
 import sqlite3
@@ -867,7 +866,8 @@ def _episode_problems(label: str, msgs: list, summary: Any, may_start_late: bool
     for name in ("observation", "action", "next_observation"):
         sizes = Counter(len(getattr(m, name)) for m in msgs)
         if len(sizes) > 1:
-            problems.append(f"{label}: {name} sizes vary ({', '.join(f'{n} steps of {s}' for s, n in sorted(sizes.items()))})")
+            counts = ", ".join(f"{n} steps of {size}" for size, n in sorted(sizes.items()))
+            problems.append(f"{label}: {name} sizes vary ({counts})")
     obs_sizes = {len(m.observation) for m in msgs}
     next_sizes = {len(m.next_observation) for m in msgs}
     if len(obs_sizes) == len(next_sizes) == 1 and obs_sizes != next_sizes:
