@@ -21,6 +21,10 @@ START_ARGS: dict[tuple[str, str], list[str]] = {
     ("dac_ros", "dac_train"): ["--run-dir", "{tmp}/run"],
     ("dac_ros", "dac_learner"): ["--ros-args", "-p", "scripted_demos:=2", "-p", "run_dir:={tmp}/run"],
 }
+# Programs that are no ROS node: the line they print once they are running.
+READY_LINES: dict[tuple[str, str], str] = {
+    ("dac_ros", "dac_train"): "run directory",
+}
 # Command-line tools that do one job and exit rather than run until stopped:
 # each must succeed with these arguments instead of waiting for SIGINT.
 ONE_SHOT_TOOLS: dict[tuple[str, str], list[str]] = {
@@ -92,12 +96,18 @@ def test_executable_starts_and_stops_cleanly_on_sigint(package, executable, node
     args = [arg.replace("{tmp}", str(tmp_path)) for arg in START_ARGS.get((package, executable), [])]
     proc = node_process(package, executable, *args)
 
-    def started() -> bool:
-        new_nodes = set(ros_client.node.get_node_names_and_namespaces()) - before
-        return bool(new_nodes) or bool(proc.log().strip()) or not proc.alive()
+    ready_line = READY_LINES.get((package, executable))
 
-    # A ROS node shows up in the graph; a command-line tool shows its output; both must keep running.
-    ros_client.spin_until(started, timeout=40)
+    def started() -> bool:
+        if not proc.alive():
+            return True
+        if ready_line is not None:
+            return ready_line in proc.log()
+        return bool(set(ros_client.node.get_node_names_and_namespaces()) - before)
+
+    # A ROS node shows up in the graph; a command-line tool prints its ready line; both keep running.
+    assert ros_client.spin_until(started, timeout=120), f"{package}/{executable} did not start:\n{proc.log()}"
+    assert proc.alive(), f"{package}/{executable} exited early (code {proc.popen.returncode}):\n{proc.log()}"
     deadline = time.monotonic() + 3.0
     while time.monotonic() < deadline and proc.alive():
         ros_client.spin_for(0.1)

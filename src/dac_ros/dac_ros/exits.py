@@ -38,16 +38,23 @@ def report(program: str, error: BaseException) -> int:
 
 
 class StopRequest:
-    """A signal handler for SIGINT and SIGTERM that records the first signal and lets the program
-    stop at its next safe point (between callbacks, between environment steps) instead of being
-    cut mid-update; later signals while it stops are ignored, so a checkpoint is never cut in half."""
+    """A signal handler for SIGINT and SIGTERM that records the first signal; later signals while the
+    program stops are ignored, so a checkpoint is never cut in half.
 
-    def __init__(self) -> None:
+    With ``interrupt`` (an exception class) the first signal also raises it at once, wherever the
+    program is (the in-process trainer: an evaluation can take minutes); without, the program
+    polls :attr:`signal` at its safe points (the nodes: between callbacks)."""
+
+    def __init__(self, interrupt: type[BaseException] | None = None) -> None:
         self.signal: str | None = None
+        self.interrupt = interrupt
 
     def __call__(self, signum: int, frame) -> None:  # noqa: ANN001 - signal handler signature
-        if self.signal is None:
-            self.signal = signal.Signals(signum).name
+        if self.signal is not None:
+            return
+        self.signal = signal.Signals(signum).name
+        if self.interrupt is not None:
+            raise self.interrupt(self.signal)
 
     def install(self) -> "StopRequest":
         signal.signal(signal.SIGINT, self)

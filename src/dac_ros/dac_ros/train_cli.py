@@ -10,7 +10,7 @@ A run directory holds ``config.json`` (the resolved settings), ``metrics.jsonl``
 evaluation curve), and ``checkpoints/latest.pt`` (agent, optimisers, buffers,
 counters; tensors and plain containers only, loadable with
 ``torch.load(..., weights_only=True)``). SIGINT (Ctrl-C) and SIGTERM save a checkpoint
-at the next environment step and exit 0; a resume continues the metrics from that
+and exit 0 (a second signal while it is written is ignored); a resume continues the metrics from that
 checkpoint. Bad flags, files or folders: one line on stderr, exit 1
 (``DAC_ROS_DEBUG=1`` for the traceback).
 """
@@ -139,11 +139,11 @@ def default_run_dir(settings: dict[str, Any]) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``dac_train``; returns the exit status (0 after a signal, once the checkpoint is saved)."""
-    stop = StopRequest().install()
+    stop = StopRequest(interrupt=Interrupted).install()
     args = build_parser().parse_args(argv)
     state: dict[str, Any] = {}
     try:
-        return _train(args, stop, state)
+        return _train(args, state)
     except Interrupted:
         agent, run = state.get("agent"), state.get("run")
         if agent is None or run is None:
@@ -161,17 +161,13 @@ def main(argv: list[str] | None = None) -> int:
         return report("dac_train", error)
 
 
-def _train(args: argparse.Namespace, stop: StopRequest, state: dict[str, Any]) -> int:
+def _train(args: argparse.Namespace, state: dict[str, Any]) -> int:
     import torch
 
     from dac_ros.core.agent import DACAgent
     from dac_ros.core.bc import BCAgent
     from dac_ros.core.config import AgentConfig, BCConfig, problems
     from dac_ros.core.training import LoopConfig, TrainingLoop, train_bc
-
-    def check_stop(*_: Any) -> None:
-        if stop.signal is not None:
-            raise Interrupted(stop.signal)
 
     torch.set_num_threads(max(1, args.threads))
     if args.resume:
@@ -237,7 +233,6 @@ def _train(args: argparse.Namespace, stop: StopRequest, state: dict[str, Any]) -
 
     def on_progress(n: int) -> None:
         progress.update(n - progress.n)
-        check_stop()
 
     if algo == "bc":
         progress.update(agent.steps)
@@ -258,7 +253,6 @@ def _train(args: argparse.Namespace, stop: StopRequest, state: dict[str, Any]) -
                 run.save(agent)
                 run.plot(title)
                 next_checkpoint[0] = next_checkpoint_step(agent.env_steps, settings["checkpoint_every"])
-            check_stop()
 
         TrainingLoop(agent, env, eval_env, loop_cfg, on_episode=on_episode, on_eval=on_eval,
                      on_progress=on_progress, on_boundary=on_boundary).run()
