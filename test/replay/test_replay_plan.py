@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from dac_ros import bag_cli
+from dac_ros.bags import BagError
 from dac_ros.bag_play import (BagPlan, Item, Output, Plan, PlayError, PlayOptions, ProgressPrinter, QosSpec, Replay,
                               make_plan, merge_spans, parse_remap, parse_wait, pass_items, played_s, positive_number,
                               qos_from_offers, topic_name, wait_for_subscribers)
@@ -53,6 +54,33 @@ def test_qos_follows_the_recorded_offers():
     from rosbags.interfaces import QosHistory
 
     assert qos_from_offers([qos()._replace(history=QosHistory.KEEP_ALL)]).depth == 0
+
+
+def test_qos_recorded_by_the_project_writer_is_replayed(tmp_path):
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Bool
+
+    from dac_ros.bags import EpisodeBagWriter, TopicQos
+
+    writer = EpisodeBagWriter(tmp_path / "b")
+    data = serialize_message(Bool(data=True))
+    writer.write("/latched", "std_msgs/msg/Bool", 1, data, qos=TopicQos(durability="transient_local", depth=1))
+    writer.write("/lossy", "std_msgs/msg/Bool", 2, data, qos=TopicQos(reliability="best_effort", depth=5))
+    writer.write("/plain", "std_msgs/msg/Bool", 3, data)
+    writer.close()
+    by_name = {o.name: o.qos for o in make_plan([tmp_path / "b"]).publishers()}
+    assert by_name == {"/latched": QosSpec(True, True, 1), "/lossy": QosSpec(False, False, 100),
+                       "/plain": QosSpec(True, False, 100)}
+
+
+def test_a_damaged_bag_is_refused(tmp_path, episodes):
+    [path] = write_session(tmp_path / "s", episodes[:1])
+    data = next(path.glob("*.mcap"))
+    raw = bytearray(data.read_bytes())
+    raw[len(raw) // 2] ^= 0x40
+    data.write_bytes(bytes(raw))
+    with pytest.raises(BagError, match="not playing this bag"):
+        make_plan([path])
 
 
 def test_spans_and_the_played_timeline():

@@ -36,7 +36,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
 
-from dac_ros.bags import SUMMARY_TYPE, TRANSITION_TYPE, BagError, RecordedEpisode, find_bags, read_bag, typestore
+from dac_ros.bags import (SUMMARY_TYPE, TRANSITION_TYPE, BagError, RecordedEpisode, check_files, find_bags, read_bag,
+                          typestore)
 
 DEFAULT_DEPTH = 100
 DEFAULT_CLOCK_HZ = 40.0
@@ -219,8 +220,12 @@ class _BagTopics:
 
 
 def _bag_topics(path: Path) -> _BagTopics:
+    """The bag's topics and time range, after checking its checksums (a damaged bag is refused)."""
     from rosbags.highlevel import AnyReader
 
+    for check in check_files(path):
+        if check.problem is not None:
+            raise BagError(f"{check.file}: {check.problem}; not playing this bag")
     try:
         with AnyReader([path], default_typestore=typestore()) as reader:
             topics: dict[str, tuple[str, list]] = {}
