@@ -76,8 +76,9 @@ def test_filters_qos_and_clock_on_a_multi_episode_recording(node_process, ros_cl
     transitions = subscribe(ros_client, "/sim0/transition", Transition)
     status = subscribe(ros_client, "/status", String, reliable=False)   # recorded best effort
     clock = subscribe(ros_client, "/clock", Clock, reliable=False)
-    proc = node_process("dac_ros", "dac_bag", "play", str(bag), "--successful", "--clock", "50", "--rate", "4",
-                        "--wait-for-subscribers", "/sim0/transition=1", "--wait-for-subscribers", "/status=1")
+    proc = node_process("dac_ros", "dac_bag", "play", str(bag), "--successful", "--clock", "50", "--rate", "2",
+                        "--wait-for-subscribers", "/sim0/transition=1", "--wait-for-subscribers", "/status=1",
+                        "--wait-for-subscribers", "/clock=1")
     assert wait_exit(ros_client, proc) == 0, proc.log()
     recorded = bag_messages(bag)
     expected = [data for topic, _, data in recorded if topic == "/sim0/transition"
@@ -119,6 +120,42 @@ def test_start_paused_step_resume_loop_and_ctrl_c(node_process, ros_client, tmp_
     assert proc.stop(signal.SIGINT) == 0, proc.log()
     assert unpadded(got[:2 * len(expected)], expected + expected) == expected + expected
     assert "interrupted: " in proc.log()
+
+
+def test_sigterm_ends_a_replay_with_its_summary(node_process, ros_client, tmp_path, episodes):
+    from dac_msgs.msg import Transition
+
+    write_session(tmp_path / "s", episodes[:1])
+    got = subscribe(ros_client, "/transition", Transition)
+    proc = node_process("dac_ros", "dac_bag", "play", str(tmp_path / "s"), "--topics", "/transition", "--loop",
+                        "--wait-for-subscribers", "/transition=1")
+    assert ros_client.spin_until(lambda: len(got) > 0, 60), proc.log()
+    assert proc.stop(signal.SIGTERM) == 0, proc.log()
+    assert "interrupted: " in proc.log() and "Traceback" not in proc.log()
+
+
+def test_uninstalled_types_and_undecodable_messages_are_refused(ros_client, tmp_path):
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Bool
+
+    from dac_ros.bag_play import PlayError, make_plan, pass_items
+    from dac_ros.bag_player import BagPlayer, message_class
+    from dac_ros.bags import EpisodeBagWriter
+
+    assert message_class("std_msgs/msg/Bool") is Bool
+    for name in ("no_such_msgs/msg/Thing", "std_msgs/msg/NoSuchType", "std_msgs/Bool"):
+        with pytest.raises(PlayError, match=f"type {name} is not installed here"):
+            message_class(name)
+    writer = EpisodeBagWriter(tmp_path / "b")   # a Bool's bytes recorded as a Pose: another definition
+    writer.write("/pose", "geometry_msgs/msg/Pose", 1, serialize_message(Bool(data=True)))
+    writer.close()
+    plan = make_plan([tmp_path / "b"])
+    player = BagPlayer(plan, False, ros_client.context)
+    try:
+        with pytest.raises(PlayError, match="/pose messages do not decode as the installed geometry_msgs/msg/Pose"):
+            player.publish(next(pass_items(plan)))
+    finally:
+        player.destroy_node()
 
 
 def test_no_subscriber_in_time_is_a_one_line_error(node_process, ros_client, tmp_path, episodes):

@@ -92,8 +92,9 @@ def test_spans_and_the_played_timeline():
 # --------------------------------------------------------------------------- the plan
 
 
-def test_a_session_plays_every_message_in_recorded_order_bag_after_bag(tmp_path, episodes):
-    paths = write_session(tmp_path / "s", episodes)
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_session_plays_every_message_in_recorded_order_bag_after_bag(tmp_path, episodes, storage):
+    paths = write_session(tmp_path / "s", episodes, storage=storage)
     plan = make_plan([tmp_path / "s"])
     assert [b.path for b in plan.bags] == paths and plan.kept_episodes is None
     items = list(pass_items(plan))
@@ -319,6 +320,7 @@ def test_progress_is_one_line_per_bag_off_a_terminal():
     (["--remap", "/transition:=/demonstrations", "--wait-for-subscribers", "/transition=1"],
      "name the published topic, after --remap"),
     (["--clock", "0"], "--clock '0'"),
+    (["--wait-for-subscribers", "/clock=1"], "/clock is not published"),
     (["--task", "KukaPushNext-v0"], "matches the filters"),
 ])
 def test_bad_options_are_one_line_errors_with_exit_1(tmp_path, episodes, capsys, extra, message):

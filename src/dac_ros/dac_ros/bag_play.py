@@ -659,7 +659,7 @@ def add_play_command(subparsers) -> None:
                            f"(default {DEFAULT_CLOCK_HZ:g})")
     play.add_argument("--wait-for-subscribers", action="append", default=[], metavar="TOPIC=N",
                       help="before the first message, wait until N subscribers matched TOPIC (a published "
-                           "name, after --remap); repeatable")
+                           "name, after --remap, or /clock); repeatable")
     play.add_argument("--wait-timeout", default=str(DEFAULT_WAIT_TIMEOUT_S), metavar="S",
                       help=f"give up waiting for subscribers after S seconds (exit 1); default {DEFAULT_WAIT_TIMEOUT_S:g}")
     bag_cli._filters(play)
@@ -689,13 +689,15 @@ def plan_from_args(args) -> tuple[Plan, PlayOptions]:
         waits[topic] = count
     plan = make_plan(args.paths, topics, remaps, _episode_filter(args))
     published = {o.name for o in plan.publishers()}
+    if clock_hz and CLOCK_TOPIC in published:
+        raise PlayError(f"--clock: the bags hold {CLOCK_TOPIC} too; leave it out with --topics, or drop --clock")
+    if clock_hz:
+        published.add(CLOCK_TOPIC)
     for topic in waits:
         if topic not in published:
             hint = " (name the published topic, after --remap)" if topic in plan.outputs else ""
             raise PlayError(f"--wait-for-subscribers: {topic} is not published{hint}; published: "
                             f"{', '.join(sorted(published))}")
-    if clock_hz and CLOCK_TOPIC in published:
-        raise PlayError(f"--clock: the bags hold {CLOCK_TOPIC} too; leave it out with --topics, or drop --clock")
     return plan, PlayOptions(rate=rate, loop=args.loop, start_paused=args.start_paused, clock_hz=clock_hz,
                              waits=waits, wait_timeout_s=wait_timeout)
 

@@ -75,6 +75,11 @@ class BagPlayer(Node):
             self.checked.add(name)
         self.pubs[name].publish(item.data)
 
+    def subscribers(self, topic: str) -> int:
+        """Subscriptions matched to our publisher of ``topic`` (a published topic or /clock)."""
+        pub = self.clock_pub if topic == CLOCK_TOPIC and self.clock_pub is not None else self.pubs[topic]
+        return pub.get_subscription_count()
+
     def publish_clock(self, stamp_ns: int) -> None:
         msg = self._clock_type()
         msg.clock.sec, msg.clock.nanosec = divmod(int(stamp_ns), 1_000_000_000)
@@ -130,8 +135,7 @@ def play(plan: Plan, options: PlayOptions) -> int:
                      + (" (paused: ~/pause false or ~/step)" if options.start_paused else ""))
         if options.waits:
             try:
-                wait_for_subscribers(options.waits, lambda t: node.pubs[t].get_subscription_count(), wait,
-                                     options.wait_timeout_s, printer.line)
+                wait_for_subscribers(options.waits, node.subscribers, wait, options.wait_timeout_s, printer.line)
             except KeyboardInterrupt:
                 printer.line("interrupted while waiting for subscribers; nothing published")
                 return 0
