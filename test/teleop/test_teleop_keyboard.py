@@ -14,6 +14,8 @@ import pytest
 
 from ros_harness import ROS2RUN
 
+# A tap counts as held for 5 s: long enough to be seen on a busy machine (k stops it sooner).
+LONG_TAP = ("--ros-args", "-p", "keys.first_hold:=5.0")
 pytestmark = [pytest.mark.ros,
               pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is not installed (.ci/run installs it)")]
 
@@ -115,7 +117,7 @@ def wait(ros_client, pane: Pane, predicate, what: str, timeout: float = 60.0) ->
 
 def test_keys_move_the_pose_the_clutch_key_toggles_and_q_restores_the_terminal(ros_client, pane_factory):
     stream = Stream(ros_client)
-    pane = pane_factory()
+    pane = pane_factory(*LONG_TAP)
     wait(ros_client, pane, lambda: "clutch off" in pane.screen() and stream.poses, "the status line and a pose")
     assert "recorder not found" in pane.screen() and "no episode yet" in pane.screen()
     assert not cooked(pane.tty_modes())   # while it runs: cbreak, no echo
@@ -174,7 +176,7 @@ def test_keys_reach_the_recorder_as_commands_and_service_calls(ros_client, pane_
     stream = Stream(ros_client)
     recorder = node_process("dac_ros", "demo_recorder", "--ros-args", "-p", f"output_dir:={tmp_path}",
                             "-p", "auto_start:=false")
-    pane = pane_factory()
+    pane = pane_factory(*LONG_TAP)
     wait(ros_client, pane, lambda: "recorder up" in pane.screen(), "the recorder's services")
     pane.send("Space", "j")
     wait(ros_client, pane, lambda: any(c[1] > 0 for c in stream.commands), "a +y command")
