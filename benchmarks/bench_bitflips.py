@@ -6,8 +6,9 @@ Builds one realistic Kuka-Reach recorder bag (the synthetic operator, closed
 loop through the teleop mapping into the simulator library, as ``demo_recorder``
 records it: a 90 Hz controller pose stream, the clutch, the commands and the
 transitions at the control rate, the episode summary, the recorder's metadata),
-with ``EpisodeBagWriter`` in both storages and, as the baseline, with rosbags'
-own mcap writer (what ``EpisodeBagWriter`` used before it stored checksums).
+with ``EpisodeBagWriter`` in both storages (mcap through the ``mcap`` library,
+every CRC on) and, as the baseline, with rosbags' own mcap writer (CRC 0
+everywhere, what ``EpisodeBagWriter`` used before it stored checksums).
 Then, per bag and per k in (1, 3, 10), seeded trials each flip k distinct random
 bits of a copy of the data file and load it as the learner does
 (``read_bag``):
@@ -211,11 +212,13 @@ def main() -> int:
                 "k distinct random bits in a copy of the data file and loads it with `read_bag`, as the learner "
                 "and `dac_bag` do. *Identical*: the decoded episodes equal the original's; *silent*: they "
                 "loaded and differ.\n\n" + table
-                + "\n\nEpisodeBagWriter's mcap files store every MCAP CRC (chunks, data section, summary) and its "
-                "sqlite3 files a SHA-256 beside them; `read_bag` checks them before decoding, so every flip is "
-                "refused, also those the episodes would not have noticed (in a pose message, say): the bag is "
-                "damaged all the same. The baseline stores CRC 0 everywhere: most flips load, and some load "
-                "as different data.")
+                + "\n\nEpisodeBagWriter's mcap files are written by the `mcap` library with every MCAP CRC on "
+                "(chunks, data section, summary; chunks zstd-compressed) and its sqlite3 files get a SHA-256 "
+                "beside them; `read_bag` checks them before decoding (the `mcap` library validates the chunk and "
+                "data-section CRCs, `dac_ros.bags.mcap_check` the summary CRC, which the library does not, and "
+                "the bytes no CRC covers), so every flip is refused, also those the episodes would not have "
+                "noticed (in a pose message, say): the bag is damaged all the same. The baseline stores CRC 0 "
+                "everywhere: most flips load, and some load as different data.")
         write_section("reliability_bitflips", "Reliability: bit flips in episode bags", body, raw)
     return 0 if ours_silent == 0 else 1
 

@@ -6,10 +6,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from bags.bag_samples import data_file, write_episode
-from dac_ros.bags import BagError, check_files, load_demonstrations, read_bag, read_episodes
-from dac_ros.mcap_file import check_mcap
+from dac_ros.bags import BagError, check_files, check_mcap, read_bag, read_demonstrations, read_episodes
 
 
 def flip_bits(file: Path, count: int, rng: np.random.Generator) -> None:
@@ -75,7 +75,7 @@ def test_flipped_bits_are_never_read_as_data(bag, tmp_path):
 def test_truncated_data_file_is_refused_by_every_load_path(bag):
     file = data_file(bag)
     file.write_bytes(file.read_bytes()[: file.stat().st_size // 2])
-    for load in (lambda: read_bag(bag), lambda: read_episodes([bag]), lambda: load_demonstrations(bag, "KukaReach-v0")):
+    for load in (lambda: read_bag(bag), lambda: read_episodes([bag]), lambda: read_demonstrations(bag, "KukaReach-v0")):
         with pytest.raises(BagError) as error:
             load()
         message = str(error.value)
@@ -100,31 +100,40 @@ def test_a_bag_without_checksums_still_reads(tmp_path):
 
 
 def test_the_mcap_library_reads_and_checks_our_files(bag, tmp_path):
-    """An independent reader (the mcap package) decodes the same messages and validates the CRCs."""
-    mcap_reader = pytest.importorskip("mcap.reader")
+    """An independent reader (the mcap package) decodes the same messages, as rosbag2 Jazzy lays them out."""
+    from mcap.reader import make_reader
     from mcap.stream_reader import StreamReader
 
     from dac_ros.bags import typestore
 
     file = data_file(bag)
     with file.open("rb") as stream:
-        reader = mcap_reader.make_reader(stream, validate_crcs=True)
+        reader = make_reader(stream, validate_crcs=True)
+        assert reader.get_header().profile == "ros2"
         summary = reader.get_summary()
         assert summary.statistics.message_count == 13 and len(summary.chunk_indexes) == 1
+        assert summary.chunk_indexes[0].compression == "zstd"
         channels = {c.topic: c for c in summary.channels.values()}
-        assert channels["/sim/transition"].metadata["offered_qos_profiles"].startswith("- history: keep_last")
-        assert summary.schemas[channels["/sim/transition"].schema_id].name == "dac_msgs/msg/Transition"
+        transitions = channels["/sim/transition"]
+        assert transitions.message_encoding == "cdr"
+        assert transitions.metadata["offered_qos_profiles"].startswith("- history: keep_last")
+        assert transitions.metadata["topic_type_hash"] == typestore().hash_rihs01("dac_msgs/msg/Transition")
+        schema = summary.schemas[transitions.schema_id]
+        assert schema.name == "dac_msgs/msg/Transition" and schema.encoding == "ros2msg"
         steps = [typestore().deserialize_cdr(message.data, "dac_msgs/msg/Transition").step
                  for _, channel, message in reader.iter_messages(topics=["/sim/transition"])]
         [metadata] = list(reader.iter_metadata())
+        [metadata_index] = summary.metadata_indexes
     assert steps == list(range(12)) and metadata.name == "rosbag2"
+    assert yaml.safe_load(metadata.metadata["serialized_metadata"]) == \
+        yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     with file.open("rb") as stream:        # reads every record, checking chunk and data-section CRCs
         assert sum(1 for _ in StreamReader(stream, validate_crcs=True).records) > 13
 
     damaged = tmp_path / "damaged.mcap"
     data = bytearray(file.read_bytes())
-    data[len(data) // 2] ^= 0x10            # inside the chunk
+    data[metadata_index.offset + metadata_index.length - 1] ^= 0x10      # in the rosbag2 metadata record
     damaged.write_bytes(bytes(data))
-    with damaged.open("rb") as stream, pytest.raises(Exception, match="crc"):
+    with damaged.open("rb") as stream, pytest.raises(Exception, match="crc validation failed in DataEnd"):
         for _ in StreamReader(stream, validate_crcs=True).records:
             pass

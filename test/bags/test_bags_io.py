@@ -9,7 +9,7 @@ from bags.bag_samples import (OBS_DIM, RECORDER_METADATA, plain_rosbags_bag, sum
                               write_episode)
 from dac_ros import bag_cli
 from dac_ros.bags import (BagError, EpisodeBagWriter, TopicQos, check_files, dac_msgs_definitions, find_bags,
-                          load_demonstrations, next_episode_index, read_bag, read_episodes, safe_name)
+                          next_episode_index, read_bag, read_demonstrations, read_episodes, safe_name)
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
@@ -55,9 +55,9 @@ def test_session_directory_skips_partial_and_incomplete_episodes(tmp_path):
     assert [p.name for p in find_bags([tmp_path])] == ["episode_000000", "episode_000001"]
     assert next_episode_index(tmp_path) == 3
     assert len(read_episodes([tmp_path])) == 2
-    demos = load_demonstrations(tmp_path, "KukaReach-v0")
+    demos = read_demonstrations(tmp_path, "KukaReach-v0")
     assert len(demos) == 1 and demos[0].terminated and demos[0].observations.shape == (5, OBS_DIM)
-    assert len(load_demonstrations(str(tmp_path / "episode_*"), "KukaReach-v0", only_successful=False)) == 2
+    assert len(read_demonstrations(str(tmp_path / "episode_*"), "KukaReach-v0", only_successful=False)) == 2
 
 
 def test_episode_with_missing_steps_is_incomplete(tmp_path):
@@ -78,7 +78,7 @@ def test_tools_on_a_plain_bag_of_standard_messages(tmp_path, capsys):
     assert bag_cli.main(["list", str(bag)]) == 0
     assert "0 episodes" in capsys.readouterr().out
     with pytest.raises(BagError, match="no complete successful KukaReach-v0 episodes"):
-        load_demonstrations(bag, "KukaReach-v0")
+        read_demonstrations(bag, "KukaReach-v0")
 
 
 def test_tools_on_a_recorded_session(tmp_path, capsys):
@@ -123,10 +123,10 @@ def test_recorder_bags_of_another_observation_layout_are_refused_for_training(tm
     write_episode(tmp_path / "old" / "episode_000000", 0, 5, terminated=True,
                   metadata={"operator": "alice", "task": "KukaReach-v0"})          # before layouts had versions
     with pytest.raises(BagError, match="observation layout 1.*re-record"):
-        load_demonstrations(tmp_path / "old", "KukaReach-v0")
+        read_demonstrations(tmp_path / "old", "KukaReach-v0")
     assert len(read_bag(tmp_path / "old" / "episode_000000").episodes) == 1       # still readable for inspection
     write_episode(tmp_path / "plain" / "episode_000000", 0, 5, terminated=True, metadata={})  # not a recorder bag
-    assert len(load_demonstrations(tmp_path / "plain", "KukaReach-v0")) == 1
+    assert len(read_demonstrations(tmp_path / "plain", "KukaReach-v0")) == 1
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])

@@ -27,7 +27,7 @@ def test_tiny_demo_runs_end_to_end_and_leaves_every_artifact(tmp_path):
     import torch
     from PIL import Image
 
-    from dac_ros.bags import load_demonstrations
+    from dac_ros.bags import read_demonstrations
     from dac_ros.core.agent import DACAgent
 
     out = tmp_path / "demo"
@@ -36,7 +36,7 @@ def test_tiny_demo_runs_end_to_end_and_leaves_every_artifact(tmp_path):
     assert proc.returncode == 0, log[-4000:]
     assert "record: " in log and "train: " in log, log            # progress was shown
 
-    demos = load_demonstrations([out / "demos" / "synthetic"], "KukaReach-v0")
+    demos = read_demonstrations([out / "demos" / "synthetic"], "KukaReach-v0")
     assert len(demos) == 2
     run = out / "run"
     evals = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]

@@ -31,7 +31,7 @@ def buffers(tmp_path_factory):
 
     from dac_kuka_sim.layout import observation_layout
 
-    from dac_ros.bags import load_demonstrations
+    from dac_ros.bags import read_demonstrations
     from dac_ros.core.agent import DACAgent
     from dac_ros.core.config import AgentConfig
 
@@ -62,7 +62,7 @@ def buffers(tmp_path_factory):
     checkpoint = torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=True)
     config = AgentConfig.from_dict(checkpoint["config"])
     assert config.subsampling == 2
-    demos = load_demonstrations(paths, TASK)
+    demos = read_demonstrations(paths, TASK)
     assert len(demos) == wanted
     files = DACAgent(observation_layout(TASK).dim, 3, config, demos, seed=SEED).expert.state_dict()
     return checkpoint["expert"], files, observation_layout(TASK).dim + 1

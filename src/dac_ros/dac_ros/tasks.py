@@ -91,7 +91,7 @@ def load_demonstrations(task: str, source: str | Sequence[str], count: int | Non
 
         episodes = load_npz_demonstrations(paths[0], count)
     else:
-        from dac_ros.bags import load_demonstrations as read_bags
+        from dac_ros.bags import read_demonstrations as read_bags
 
         episodes = read_bags(paths, task)
     return episodes if count is None else episodes[:count]
