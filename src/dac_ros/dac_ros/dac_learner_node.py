@@ -50,7 +50,7 @@ from dac_ros.core.config import AgentConfig, problems, variant
 from dac_ros.core.training import LoopConfig
 from dac_ros.learner import Command, LearnerSettings, OnlineConfig, OnlineLearner, Rejected, Reset, Warning
 from dac_ros.liveness import LivenessConfig, PeerGone
-from dac_ros.node_runner import run_node
+from dac_ros.node_runner import KeyedThrottle, run_node
 from dac_ros.ros_params import ParameterError, dataclass_from_params, dataclass_params, declare_all
 from dac_ros.tasks import train_seed
 from dac_ros.transitions import EpisodeAssembler
@@ -104,6 +104,7 @@ class DacLearner(Node):
         self.create_subscription(Transition, "demonstrations", self.on_demonstration, TRANSITIONS)
         self.status_pub = self.create_publisher(TrainingStatus, "training_status", LATCHED)
         self.paused = False
+        self.log = KeyedThrottle(self.get_logger(), WARN_EVERY_S)
         self.create_service(SetBool, "~/pause", self.srv_pause)
         self.live = EpisodeAssembler(self.obs_dim, self.act_dim)
         self.waiting_demos: list = []       # live demonstrations held until live_demos have arrived
@@ -181,7 +182,7 @@ class DacLearner(Node):
                 self.request_reset(out.sim, self._reset_type.Request(task=self.s.task, target=-1, seed=out.seed,
                                                                      evaluation=out.evaluation))
             elif isinstance(out, Warning):
-                self.get_logger().warning(out.text, throttle_duration_sec=WARN_EVERY_S)
+                self.log("warning", out.key, out.text, out.throttle)
 
     def request_reset(self, sim: str, request) -> None:
         old = self.pending_resets.pop(sim, None)

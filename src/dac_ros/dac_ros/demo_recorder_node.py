@@ -41,7 +41,7 @@ from dac_kuka_sim.layout import LAYOUT_VERSION
 
 from dac_ros.bags import EpisodeBagWriter, next_episode_index
 from dac_ros.liveness import LivenessConfig, PeerGone
-from dac_ros.node_runner import run_node
+from dac_ros.node_runner import KeyedThrottle, run_node
 from dac_ros.recording import EpisodeRecording, Log, RecorderSettings, RequestReset
 from dac_ros.ros_params import dataclass_from_params, dataclass_params, declare_all
 from dac_ros.teleop import TeleopConfig, TeleopMapper, TickStatus
@@ -83,6 +83,7 @@ class DemoRecorder(Node):
         session_dir.mkdir(parents=True, exist_ok=True)
         self.period = 1.0 / s.control_rate
         self.last_command_nonzero = False
+        self.log = KeyedThrottle(self.get_logger(), WARN_EVERY_S)
 
         # Fully resolved (namespace and remapping applied): the names the bag records under.
         self.topics = {key: self.resolve_topic_name(name) for key, name in (
@@ -185,8 +186,7 @@ class DemoRecorder(Node):
                 self.reset_future = self.reset_client.call_async(request)
                 self.reset_future.add_done_callback(self.on_reset_done)
             elif isinstance(out, Log):
-                log = getattr(self.get_logger(), out.level)
-                log(out.text, throttle_duration_sec=WARN_EVERY_S) if out.level == "warning" else log(out.text)
+                self.log(out.level, out.key, out.text, out.throttle)
         if self.rec.done() and self.s.exit_when_done:
             self.get_logger().info(f"recorded {self.rec.completed} episodes into {self.rec.session_dir}")
             raise SystemExit(0)

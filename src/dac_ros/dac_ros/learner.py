@@ -65,6 +65,7 @@ class Warning:  # noqa: A001 - a log line for the node, not Python's warnings
 
     key: str
     text: str
+    throttle: bool = True      # False: always logged (an aborted episode)
 
 
 Output = Reset | Command | Warning
@@ -242,7 +243,7 @@ class OnlineLearner:
         """End ``sim``'s episode where it is (it cannot go on) and start another."""
         self.aborted[reason] += 1
         warning = Warning(f"abort-{reason}", f"{sim.name or '/'}: {text}; episode {sim.episode_id} aborted after "
-                                             f"{sim.step} steps, resetting the simulator")
+                                             f"{sim.step} steps, resetting the simulator", throttle=False)
         if sim.evaluation:  # not counted: the same evaluation episode runs again
             return [warning] + self._reset(sim, sim.seed, evaluation=True)
         if sim.step > 0 and not self.done_training:

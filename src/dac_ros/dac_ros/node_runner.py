@@ -6,8 +6,8 @@
   stop is ignored, so a checkpoint is never cut in half.
 - A node that finished its job raises ``SystemExit(code)`` from a callback: that code
   is the exit status.
-- User errors (a bad parameter, a missing or corrupt file, an unwritable folder) end
-  the node with one line on stderr, ``<node>: error: <what and where>``, and exit 1;
+- User errors while the node is built (a bad parameter, a missing or corrupt file, an
+  unwritable folder) end it with one line on stderr, ``<node>: error: <what and where>``, and exit 1;
   set ``DAC_ROS_DEBUG=1`` for the traceback (dac_ros.exits).
 """
 from __future__ import annotations
@@ -37,10 +37,13 @@ def run_node(make_node: Callable[[], N], args: list[str] | None = None,
     program = program or os.path.basename(sys.argv[0]) or "node"
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest().install()
-    node: N | None = None
-    status = 0
     try:
         node = make_node()
+    except USER_ERRORS as error:  # bad parameters or files: one line (errors later on are bugs)
+        rclpy.try_shutdown()
+        sys.exit(report(program, error))
+    status = 0
+    try:
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while stop.signal is None and rclpy.ok():
@@ -48,20 +51,41 @@ def run_node(make_node: Callable[[], N], args: list[str] | None = None,
         if on_stop is not None:
             on_stop(node)
     except ExternalShutdownException:
-        if node is not None and on_stop is not None:
+        if on_stop is not None:
             on_stop(node)
     except SystemExit as done:
         status = done.code if isinstance(done.code, int) else (0 if done.code is None else 1)
         if done.code is not None and not isinstance(done.code, int):
             print(f"{program}: {done.code}", file=sys.stderr, flush=True)
-    except USER_ERRORS as error:
-        status = report(program, error)
-    finally:
-        if node is not None:
-            try:
-                if on_exit is not None:
-                    on_exit(node)
-            finally:
-                node.destroy_node()
-        rclpy.try_shutdown()
+    finally:  # also when a callback raised (a bug: its traceback follows)
+        try:
+            if on_exit is not None:
+                on_exit(node)
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
     sys.exit(status)
+
+
+class KeyedThrottle:
+    """Log lines throttled per key (rclpy's own throttle is per call site, so one site that logs
+    different events would hide all but the first of them)."""
+
+    def __init__(self, logger, every_s: float) -> None:
+        self.logger, self.every_s = logger, every_s
+        self._last: dict[str, float] = {}
+
+    def __call__(self, level: str, key: str, text: str, throttle: bool = True) -> None:
+        import time
+
+        now = time.monotonic()
+        if throttle and level == "warning" and now - self._last.get(key, -1e9) < self.every_s:
+            return
+        self._last[key] = now
+        # One call site per severity: rclpy refuses a call site whose severity changes.
+        if level == "info":
+            self.logger.info(text)
+        elif level == "warning":
+            self.logger.warning(text)
+        else:
+            self.logger.error(text)

@@ -103,8 +103,9 @@ class RequestReset:
 @dataclass(frozen=True)
 class Log:
     level: str                 # info | warning | error
-    key: str                   # for throttling
+    key: str                   # what happened (warnings of one key are throttled)
     text: str
+    throttle: bool = True      # False: always logged (an aborted episode)
 
 
 Output = RequestReset | Log
@@ -340,7 +341,7 @@ class EpisodeRecording:
         self.episode, self.state = None, State.IDLE
         self.aborted[reason] += 1
         return [Log("warning", f"abort-{reason}", f"{text}: episode_{ep.index:06d} aborted after {ep.steps} steps "
-                                                  "and deleted; the next episode starts afresh")]
+                                                  "and deleted; the next episode starts afresh", throttle=False)]
 
     def _finish(self, now: float) -> list[Output]:
         ep = self.episode

@@ -1,0 +1,100 @@
+"""demo_recorder under ordinary faults, through the real nodes: a simulator killed and restarted in the
+middle of an episode (the recorder recovers, no bag mixes two episodes, every saved bag verifies),
+bad parameters (one line), and parameter changes it cannot apply (refused)."""
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.ros
+SIM_ARGS = ["--ros-args", "-p", "mode:=realtime", "-p", "seed:=7"]
+
+
+def saved_bags(session: Path) -> list[Path]:
+    return sorted(p for p in session.glob("episode_*") if not p.name.endswith(".partial")) if session.exists() else []
+
+
+def wait_for(predicate, timeout: float, procs, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        for proc in procs:
+            assert proc.alive(), f"{proc.name} died while waiting for {what}:\n{proc.log()[-3000:]}"
+        time.sleep(0.1)
+    logs = "\n\n".join(f"--- {p.name}\n{p.log()[-3000:]}" for p in procs)
+    raise AssertionError(f"timed out waiting for {what}\n{logs}")
+
+
+def test_a_simulator_restarted_mid_episode_aborts_that_episode_and_recording_goes_on(node_process, ros_client,
+                                                                                     tmp_path):
+    from rclpy.qos import QoSProfile, QoSReliabilityPolicy
+
+    from dac_msgs.msg import Transition
+
+    from dac_ros.bags import read_bag, verify_bag
+
+    latest: list[Transition] = []
+
+    def on_transition(msg: Transition) -> None:
+        latest[:] = [msg]
+    ros_client.node.create_subscription(Transition, "/transition", on_transition,
+                                        QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE))
+    sim = node_process("dac_kuka_sim", "kuka_sim", *SIM_ARGS)
+    teleop = node_process("dac_ros", "synthetic_teleop", "--ros-args", "-p", "seed:=1")
+    recorder = node_process("dac_ros", "demo_recorder", "--ros-args", "-p", f"output_dir:={tmp_path}",
+                            "-p", "session:=faults", "-p", "reset_seed:=100", "-p", "step_timeout:=0.5",
+                            "-p", "step_retries:=2")
+    session = tmp_path / "faults"
+    wait_for(lambda: len(saved_bags(session)) >= 1, 240, [sim, teleop, recorder], "a first episode")
+
+    def mid_episode() -> bool:
+        ros_client.spin_for(0.05)
+        return bool(latest) and latest[0].step >= 4 and any(session.glob("*.partial"))
+    wait_for(mid_episode, 120, [sim, teleop, recorder], "an episode in progress")
+    before = len(saved_bags(session))
+    sim.stop(signal.SIGKILL)
+    sim = node_process("dac_kuka_sim", "kuka_sim", *SIM_ARGS)
+    wait_for(lambda: len(saved_bags(session)) >= before + 2, 240, [sim, teleop, recorder], "recording to go on")
+    assert "aborted" in recorder.log(), recorder.log()[-3000:]
+
+    for bag in saved_bags(session):
+        assert verify_bag(bag) == [], (bag, verify_bag(bag))
+        [episode] = read_bag(bag).episodes           # one episode per bag, never two mixed
+        assert episode.metadata["length"] == str(episode.length)
+    assert recorder.stop(signal.SIGTERM) == 0
+    assert not any(session.glob("*.partial"))         # the episode in progress is discarded, not half-saved
+
+
+@pytest.mark.parametrize("args, name", [
+    (["-p", "control_rate:=-1.0"], "control_rate"),
+    (["-p", "max_step:=-0.03"], "max_step"),
+    (["-p", "pose_topic:=''"], "pose_topic"),
+    (["-p", "session:=../../etc"], "session"),
+    (["-p", "storage:=zip"], "storage"),
+])
+def test_a_bad_parameter_ends_the_recorder_with_one_line_naming_it(node_process, tmp_path, args, name):
+    proc = node_process("dac_ros", "demo_recorder", "--ros-args", "-p", f"output_dir:={tmp_path / 'out'}", *args)
+    deadline = time.monotonic() + 120
+    while proc.alive() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert proc.popen.returncode == 1, proc.log()
+    [line] = [line for line in proc.log().splitlines() if "error:" in line]
+    assert line.startswith("demo_recorder: error: parameter ") and name in line
+    assert "Traceback" not in proc.log()
+
+
+def test_recorder_parameters_are_read_only(node_process, ros_client, tmp_path):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    node_process("dac_ros", "demo_recorder", "--ros-args", "-p", f"output_dir:={tmp_path}")
+    client = ros_client.node.create_client(SetParameters, "/demo_recorder/set_parameters")
+    assert ros_client.wait_for_service(client, 120)
+    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=5.0)
+    [result] = ros_client.call(client, SetParameters.Request(parameters=[Parameter(name="stale_timeout",
+                                                                                   value=value)]), timeout=30).results
+    assert not result.successful and "read-only" in result.reason
