@@ -185,6 +185,24 @@ def test_filters_on_a_multi_episode_recording_keep_each_episode_with_its_span(tm
     assert by_name["/status"] == QosSpec(False, False, 100) and by_name["/sim0/transition"] == QosSpec(True, False, 100)
 
 
+def test_reading_ahead_keeps_the_order_and_passes_errors_on():
+    from dac_ros.bag_play import ReadAhead
+
+    output = Output("/x", "std_msgs/msg/String", QosSpec(), ("/x",))
+    items = [Item(output, i, float(i), bytes(100), 0) for i in range(50)]
+    assert list(ReadAhead(iter(items), limit_bytes=250)) == items
+
+    def broken():
+        yield from items[:3]
+        raise BagError("bag: cannot read the bag")
+
+    got = []
+    with pytest.raises(BagError, match="cannot read"):
+        for item in ReadAhead(broken(), limit_bytes=250):
+            got.append(item)
+    assert got == items[:3]
+
+
 # --------------------------------------------------------------------------- when: a fake clock
 
 

@@ -31,7 +31,9 @@ from __future__ import annotations
 import math
 import re
 import sys
+import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
@@ -46,6 +48,8 @@ ACK_TIMEOUT_S = 5.0
 CLOCK_TOPIC = "/clock"
 #: Longest time between two passes of ROS callbacks (pause and step requests), also in a burst.
 SERVICE_PERIOD_S = 0.05
+#: How much of the coming messages is read ahead of the one being published.
+READ_AHEAD_BYTES = 64 * 2**20
 #: A message this close to its time goes out now.
 DUE_TOLERANCE_S = 1e-6
 #: Progress is shown at most this often on a terminal.
@@ -217,15 +221,23 @@ class _BagTopics:
     start_ns: int
     end_ns: int
     empty: bool
+    #: (Transition topic, episode id) -> (its first step's time, its last step's or its summary's, the later);
+    #: only when the bag was opened for filtering
+    episode_times: dict[tuple[str, int], tuple[int, int]] = field(default_factory=dict)
 
 
-def _bag_topics(path: Path) -> _BagTopics:
-    """The bag's topics and time range, after checking its checksums (a damaged bag is refused)."""
+def _inspect(path: Path, episodes: bool) -> _BagTopics:
+    """The bag's topics and time range (and with ``episodes`` when each episode starts and ends),
+    after checking its checksums (a damaged bag is refused). Opens the bag once: rosbags parses a
+    bag's metadata in pure Python, which takes a while."""
     from rosbags.highlevel import AnyReader
 
     for check in check_files(path):
         if check.problem is not None:
             raise BagError(f"{check.file}: {check.problem}; not playing this bag")
+    first: dict[tuple[str, int], int] = {}
+    last: dict[tuple[str, int], int] = {}
+    summary_at: dict[tuple[str, int], int] = {}
     try:
         with AnyReader([path], default_typestore=typestore()) as reader:
             topics: dict[str, tuple[str, list]] = {}
@@ -235,27 +247,10 @@ def _bag_topics(path: Path) -> _BagTopics:
                 offers = list(getattr(c.ext, "offered_qos_profiles", None) or [])
                 topics[c.topic] = (c.msgtype, topics.get(c.topic, ("", []))[1] + offers)
             empty = reader.message_count == 0
-            return _BagTopics(path, topics, 0 if empty else reader.start_time, 0 if empty else reader.end_time - 1, empty)
-    except BagError:
-        raise
-    except Exception as error:  # noqa: BLE001 - rosbags raises many types; name the file
-        raise BagError(f"{path}: cannot read the bag ({type(error).__name__}: {error})") from None
-
-
-def episode_spans(path: Path, start_ns: int, end_ns: int,
-                  keep: Callable[[RecordedEpisode], bool]) -> tuple[tuple[tuple[int, int], ...], frozenset]:
-    """The spans of the bag's kept episodes (see the module docstring) and their (topic, episode id)."""
-    from rosbags.highlevel import AnyReader
-
-    contents = read_bag(path)
-    kept = frozenset((e.topic, e.episode_id) for e in contents.episodes if keep(e))
-    first: dict[tuple[str, int], int] = {}
-    last: dict[tuple[str, int], int] = {}
-    summary_at: dict[tuple[str, int], int] = {}
-    try:
-        with AnyReader([path], default_typestore=typestore()) as reader:
+            start_ns, end_ns = (0, 0) if empty else (reader.start_time, reader.end_time - 1)
             wanted = [c for c in reader.connections if c.msgtype in (TRANSITION_TYPE, SUMMARY_TYPE)]
-            for connection, t, raw in reader.messages(connections=wanted) if wanted else ():
+            # An empty connection list would mean "every connection" to rosbags.
+            for connection, t, raw in reader.messages(connections=wanted) if episodes and wanted else ():
                 msg = reader.deserialize(raw, connection.msgtype)
                 if connection.msgtype == TRANSITION_TYPE:
                     key = (connection.topic, int(msg.episode_id))
@@ -263,20 +258,30 @@ def episode_spans(path: Path, start_ns: int, end_ns: int,
                     last[key] = t
                 else:
                     summary_at[(_namespace(connection.topic), int(msg.episode_id))] = t
+    except BagError:
+        raise
     except Exception as error:  # noqa: BLE001 - rosbags raises many types; name the file
         raise BagError(f"{path}: cannot read the bag ({type(error).__name__}: {error})") from None
+    times = {key: (t0, max(last[key], summary_at.get((_namespace(key[0]), key[1]), last[key])))
+             for key, t0 in first.items()}
+    return _BagTopics(path, topics, start_ns, end_ns, empty, times)
 
+
+def episode_spans(bag: _BagTopics,
+                  keep: Callable[[RecordedEpisode], bool]) -> tuple[tuple[tuple[int, int], ...], frozenset]:
+    """The spans of the bag's kept episodes (see the module docstring) and their (topic, episode id)."""
+    contents = read_bag(bag.path)
+    kept = frozenset((e.topic, e.episode_id) for e in contents.episodes if keep(e))
     by_topic: dict[str, list[tuple[int, int, tuple[str, int]]]] = {}
-    for key, t0 in first.items():
-        end = max(last[key], summary_at.get((_namespace(key[0]), key[1]), last[key]))
+    for key, (t0, end) in bag.episode_times.items():
         by_topic.setdefault(key[0], []).append((t0, end, key))
     spans = []
     for episodes in by_topic.values():
         episodes.sort()
-        previous_end = start_ns - 1
+        previous_end = bag.start_ns - 1
         for i, (_, end, key) in enumerate(episodes):
             lo = previous_end + 1
-            hi = end_ns if i == len(episodes) - 1 else end
+            hi = bag.end_ns if i == len(episodes) - 1 else end
             if key in kept and lo <= hi:
                 spans.append((lo, hi))
             previous_end = max(previous_end, end)
@@ -295,7 +300,7 @@ def make_plan(paths: Sequence[str | Path], topics: Sequence[str] = (), remaps: S
         BagError / PlayError: no bag at a path, a bag that cannot be read, a topic or remap
             naming no recorded topic, two types on one published topic, nothing kept.
     """
-    bags = [_bag_topics(p) for p in find_bags(paths)]
+    bags = [_inspect(p, episodes=keep is not None) for p in find_bags(paths)]
     recorded: dict[str, tuple[str, list]] = {}
     for bag in bags:
         for topic, (msgtype, offers) in bag.topics.items():
@@ -333,7 +338,7 @@ def make_plan(paths: Sequence[str | Path], topics: Sequence[str] = (), remaps: S
         if keep is None:
             spans, kept = ((bag.start_ns, bag.end_ns),), None
         else:
-            spans, kept = episode_spans(bag.path, bag.start_ns, bag.end_ns, keep)
+            spans, kept = episode_spans(bag, keep)
             kept_total += len(kept)
             if not kept:
                 continue
@@ -388,6 +393,65 @@ def pass_items(plan: Plan) -> Iterator[Item]:
             raise
         except Exception as error:  # noqa: BLE001 - rosbags raises many types; name the file
             raise BagError(f"{bag.path}: cannot read the bag ({type(error).__name__}: {error})") from None
+
+
+class ReadAhead:
+    """``items``, read by a background thread up to ``limit_bytes`` of messages ahead of the loop.
+
+    Opening a bag takes a while (rosbags parses its metadata in pure Python): read ahead, the next
+    bag is open before the current one has played, and its first messages go out on time. An error
+    of the reader is raised here, after the messages read before it."""
+
+    def __init__(self, items: Iterator[Item], limit_bytes: int = READ_AHEAD_BYTES):
+        self._items, self._limit = items, limit_bytes
+        self._buffer: deque[Item] = deque()
+        self._bytes, self._done, self._stop = 0, False, False
+        self._error: BaseException | None = None
+        self._cond = threading.Condition()
+        threading.Thread(target=self._produce, name="dac_bag_play_reader", daemon=True).start()
+
+    def _produce(self) -> None:
+        try:
+            for item in self._items:
+                with self._cond:
+                    while self._bytes >= self._limit and not self._stop:
+                        self._cond.wait(0.1)
+                    if self._stop:
+                        return
+                    self._buffer.append(item)
+                    self._bytes += len(item.data)
+                    self._cond.notify_all()
+        except Exception as error:  # noqa: BLE001 - handed to the consumer, which raises it
+            with self._cond:
+                self._error = error
+        finally:
+            with self._cond:
+                self._done = True
+                self._cond.notify_all()
+
+    def __iter__(self) -> Iterator[Item]:
+        try:
+            while True:
+                with self._cond:
+                    while not self._buffer and not self._done:
+                        self._cond.wait(0.1)
+                    if not self._buffer:
+                        if self._error is not None:
+                            raise self._error
+                        return
+                    item = self._buffer.popleft()
+                    self._bytes -= len(item.data)
+                    self._cond.notify_all()
+                yield item
+        finally:
+            with self._cond:
+                self._stop = True
+                self._cond.notify_all()
+
+
+def read_pass(plan: Plan) -> Iterator[Item]:
+    """One pass over the plan, read ahead (:class:`ReadAhead`)."""
+    return iter(ReadAhead(pass_items(plan)))
 
 
 # --------------------------------------------------------------------------- when
@@ -474,12 +538,13 @@ class Replay:
     def __init__(self, plan: Plan, options: PlayOptions, publish: Callable[[Item], None],
                  wait: Callable[[float], None], now: Callable[[], float] = time.monotonic,
                  clock: Callable[[int], None] | None = None, progress: Callable[[Progress], None] | None = None,
-                 items: Callable[[Plan], Iterator[Item]] = pass_items):
+                 items: Callable[[Plan], Iterator[Item]] = read_pass):
         self.plan, self.options = plan, options
         self._publish, self._wait, self._now, self._clock, self._progress = publish, wait, now, clock, progress
         self._items = items
         self.head = Playhead(options.rate, now, paused=options.start_paused)
         self.pending: Item | None = None
+        self._pending_at = 0.0
         self._step_requested = False
         self._last: tuple[int, float] | None = None    # (stamp_ns, position) of the last message published
         self._next_clock = self._next_service = self._next_progress = 0.0
@@ -530,7 +595,7 @@ class Replay:
         return Summary(dict(self.counts), {t: types[t] for t in self.counts}, self._now() - start, passes, interrupted)
 
     def _wait_for(self, item: Item, at_s: float) -> None:
-        self.pending = item
+        self.pending, self._pending_at = item, at_s
         if item.bag_index != self._bag_index:
             self._bag_index = item.bag_index
             self._report(force=True)
@@ -576,8 +641,9 @@ class Replay:
         if not force and now < self._next_progress:
             return
         self._next_progress = now + PROGRESS_PERIOD_S
-        position = self.head.position() - self._pass_index * self.plan.length_s
         item = self.pending
+        # Where the replay is: the playhead, or the message it waits to publish when running late.
+        position = min(self.head.position(), self._pending_at) - self._pass_index * self.plan.length_s
         self._progress(Progress(self._pass_index, item.bag_index, len(self.plan.bags),
                                 self.plan.bags[item.bag_index].path, max(0.0, position), self.plan.length_s,
                                 sum(self.counts.values()), self.head.paused))
