@@ -139,21 +139,6 @@ def _settings(args: argparse.Namespace, demo_file: Path, provenance: dict[str, A
     return json.loads(json.dumps(settings))  # as config.json holds them (lists, not tuples)
 
 
-def _placeholder_expert(obs_dim: int, act_dim: int, steps: int) -> list:
-    """All-zero steps standing in for the demonstrations of a fixed-discriminator run
-    (``steps`` = the subsampling stride, so that subsampling keeps one).
-
-    ``DACAgent.update`` refuses to run an imitation reward without an expert buffer, also for
-    the fixed discriminator, which has no parameters: it takes no discriminator step and so
-    never samples the expert buffer. This placeholder is never read (``run_once`` checks
-    that no discriminator step ran); the run learns from no demonstration.
-    """
-    from dac_ros.core import Episode
-
-    zeros = np.zeros((steps, obs_dim), np.float32)
-    return [Episode(zeros, np.zeros((steps, act_dim), np.float32), zeros, terminated=False, truncated=True)]
-
-
 def run_once(args: argparse.Namespace, script: str) -> int:
     """Train (or resume) the run ``(args.task, args.method, args.seed)`` to its budget."""
     import torch
@@ -162,8 +147,8 @@ def run_once(args: argparse.Namespace, script: str) -> int:
     from dac_ros.core.config import AgentConfig, BCConfig
     from dac_ros.core.training import LoopConfig, TrainingLoop, train_bc
     from dac_ros.demo_files import load_npz_demonstrations, normalized_score, read_provenance
-    from dac_ros.run_dir import CheckpointError, Run
-    from dac_ros.train_cli import make_env
+    from dac_ros.run_dir import CheckpointError, Run, next_checkpoint_step
+    from dac_ros.tasks import make_env
 
     torch.set_num_threads(1)
     demo_file = args.data / f"{args.task}.npz"
@@ -228,16 +213,16 @@ def run_once(args: argparse.Namespace, script: str) -> int:
             agent.end_episode()  # the episode cut by the checkpoint is not continued
             print(f"resuming {path} at {agent.env_steps} env steps", flush=True)
         else:
-            expert = demos if demos else _placeholder_expert(obs_dim, act_dim, max(1, args.subsampling))
+            expert = demos or None   # a fixed discriminator needs none
             agent = DACAgent(obs_dim, act_dim, AgentConfig.from_dict(settings["agent"]), expert, seed=args.seed)
         first = agent.env_steps
-        next_checkpoint = [(agent.env_steps // args.checkpoint_every + 1) * args.checkpoint_every]
+        next_checkpoint = [next_checkpoint_step(agent.env_steps, args.checkpoint_every)]
 
         def on_episode(row: dict[str, Any]) -> None:
             run.log("episode", row)
             if agent.env_steps >= next_checkpoint[0]:
                 save()
-                next_checkpoint[0] += args.checkpoint_every
+                next_checkpoint[0] = next_checkpoint_step(agent.env_steps, args.checkpoint_every)
 
         train = TrainingLoop(agent, env, eval_env, loop_cfg, on_episode=on_episode, on_eval=on_eval,
                              on_progress=_check_stop).run

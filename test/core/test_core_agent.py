@@ -169,3 +169,21 @@ def test_booked_updates_give_the_same_networks_in_chunks(demos):
     assert chunked.td3_steps == whole.td3_steps == booked and chunked.discriminator_steps == booked
     probe = np.linspace(-1, 1, 4).astype(np.float32)
     np.testing.assert_array_equal(chunked.act(probe, explore=False), whole.act(probe, explore=False))
+
+
+def test_a_fixed_discriminator_learns_from_no_demonstrations():
+    """The survival-bonus ablation: D = 0.5 everywhere needs no expert buffer (nothing to train)."""
+    from dac_ros.core.config import variant
+    from dac_ros.core.toy import PointReach
+
+    agent = DACAgent(PointReach.obs_dim, PointReach.act_dim, variant("fixed-gail"), None, seed=0)
+    env = PointReach()
+    obs, _ = env.reset(seed=0)
+    for _ in range(20):
+        action = agent.act(obs, explore=True)
+        nxt, _, term, trunc, _ = env.step(action)
+        agent.observe(obs, action, nxt, term, trunc)
+        obs = nxt if not (term or trunc) else env.reset(seed=1)[0]
+    stats = agent.update(5)
+    assert agent.td3_steps == 5 and agent.discriminator_steps == 0 and agent.expert is None
+    assert abs(stats["reward"] - 0.6931) < 1e-3   # -log(1 - 0.5) on every step: a pure survival bonus

@@ -151,19 +151,37 @@ def test_bad_transitions_are_rejected_and_never_stored(case, reason):
     assert agent.env_steps == 1
 
 
-@pytest.mark.parametrize("case, reason", [("gap", "lost_step"), ("new_episode", "restarted"),
-                                          ("step_zero_again", "restarted")])
-def test_an_episode_that_cannot_go_on_is_aborted_and_the_simulator_reset(case, reason):
-    learner, agent, _, args = started_learner()
-    learner.on_transition(**args)                     # step 0 accepted
-    episodes_before = agent.episodes
-    step = {"gap": dict(step=2), "new_episode": dict(episode_id=0, step=0), "step_zero_again": dict(step=0)}[case]
-    outputs = learner.on_transition(**{**args, **step})
-    assert learner.aborted == {reason: 1}
-    assert [type(o).__name__ for o in outputs] == ["Warning", "Reset"]  # never merged into the old episode
-    assert agent.env_steps == 1 and agent.episodes == episodes_before + 1  # the steps so far kept, episode cut
-    with pytest.raises(RejectedTransition):            # the old episode takes no more steps
-        learner.on_transition(**{**args, "step": 1})
+@pytest.mark.parametrize("case, reason", [("gap", "step_order"), ("new_episode", "episode_id"),
+                                          ("step_zero_again", "step_order"), ("elsewhere", "discontinuous"),
+                                          ("other_action", "action_mismatch")])
+def test_a_step_that_does_not_continue_the_episode_is_refused_and_never_aborts_it(case, reason):
+    learner, agent, cmd, args = started_learner()
+    learner.on_transition(**args)                     # step 0 accepted; the learner sent its next command
+    second = learner.sims["a"].last_output
+    good = {**args, "step": 1, "observation": args["next_observation"], "action": second.action,
+            "next_observation": args["next_observation"] + 0.01}
+    bad = {"gap": dict(step=2), "new_episode": dict(episode_id=0, step=0), "step_zero_again": dict(step=0),
+           "elsewhere": dict(observation=good["observation"] + 0.5),
+           "other_action": dict(action=np.clip(second.action + 0.3, -1, 1))}[case]
+    with pytest.raises(RejectedTransition) as caught:
+        learner.on_transition(**{**good, **bad})
+    assert caught.value.reason == reason and learner.aborted == {}
+    assert agent.env_steps == 1 and len(agent.replay) == 1
+    learner.on_transition(**good)                     # the real step is still taken
+    assert agent.env_steps == 2
+
+
+def test_a_restarted_simulator_is_recovered_by_the_timeouts():
+    learner, agent, cmd, args = started_learner(step_timeout=1.0, step_retries=1, peer_timeout=100.0)
+    learner.on_transition(**args)
+    episodes = agent.episodes
+    # The new simulator answers the re-sent command with its own episode: refused, then the episode aborted.
+    learner.tick(1.5)
+    with pytest.raises(RejectedTransition):
+        learner.on_transition(**{**args, "episode_id": 0})
+    outputs = learner.tick(2.6)
+    assert [type(o).__name__ for o in outputs] == ["Warning", "Reset"] and learner.aborted == {"no_step": 1}
+    assert agent.env_steps == 1 and agent.episodes == episodes + 1   # its steps kept, the episode cut
 
 
 def test_a_lost_command_is_sent_again_then_the_episode_aborted():

@@ -82,36 +82,41 @@ def test_a_summary_that_disagrees_with_the_bag_does_not_set_its_metadata(tmp_pat
     assert any("the metadata follows the bag" in o.text for o in outputs)
 
 
-def test_a_simulator_restarted_mid_episode_aborts_it_and_never_mixes_two_episodes(tmp_path):
+def rejected(outputs):
+    return [o.key for o in outputs if isinstance(o, Log) and o.key.startswith("reject")]
+
+
+def test_a_simulator_restarted_mid_episode_never_mixes_two_episodes_and_the_episode_is_aborted(tmp_path):
     rec, store = make(tmp_path)
     begin(rec, episode_id=14)
     for k in range(4):
         step(rec, 0.1 * k, 14, k)
-    outputs = step(rec, 1.0, 0, 0)                      # the new simulator's first episode
-    assert aborted(outputs) and "restarted" in aborted(outputs)[0]
+    for k in range(3):                                  # the new simulator's first episode: refused
+        assert rejected(step(rec, 0.4 + 0.1 * k, 0, k)) == ["reject-episode_id"]
+    assert rec.state is State.RECORDING and store["saved"] == []
+    outputs = rec.tick(0.3 + 3.1, sim_available=True)   # no good step for step_timeout x (retries + 1)
+    assert aborted(outputs) and rec.aborted == {"no_step": 1}
     assert store["discarded"] == ["episode_000000"] and store["saved"] == []
-    assert rec.aborted == {"restarted": 1} and rec.state is State.IDLE
-    for k in range(1, 3):                               # its further steps reach no bag
-        assert step(rec, 1.0 + k, 0, k) == []
-    # The same id again after a restart: step numbers going back are a restart too.
+    # A restart that reuses the episode id: its steps do not continue the episode, so none is taken.
     begin(rec, now=5.0, episode_id=0)
     step(rec, 5.1, 0, 0)
     step(rec, 5.2, 0, 1)
-    assert aborted(step(rec, 5.3, 0, 0))
-    assert store["saved"] == [] and len(store["discarded"]) == 2
+    assert rejected(step(rec, 5.3, 0, 0)) == ["reject-step_order"]
+    assert rejected(step(rec, 5.4, 0, 2, value=0.5)) == ["reject-discontinuous"]
+    assert rec.rejected == {"episode_id": 3, "step_order": 1, "discontinuous": 1}
 
 
-def test_a_lost_transition_aborts_the_episode_instead_of_saving_it_with_a_gap(tmp_path):
+def test_a_lost_transition_ends_in_an_abort_never_in_a_bag_with_a_gap(tmp_path):
     rec, store = make(tmp_path)
     begin(rec)
     step(rec, 0.0, 7, 0)
-    outputs = step(rec, 0.1, 7, 2)
-    assert aborted(outputs) and "lost" in aborted(outputs)[0]
-    assert store["saved"] == [] and rec.aborted == {"lost_step": 1}
+    assert rejected(step(rec, 0.1, 7, 2)) == ["reject-step_order"]
+    assert rejected(step(rec, 0.2, 7, 3, last=True)) == ["reject-step_order"]
+    assert aborted(rec.tick(3.1, True)) and store["saved"] == [] and rec.aborted == {"no_step": 1}
 
 
 @pytest.mark.parametrize("case, reason", [("nan", "non_finite"), ("short", "shape"), ("action", "action_range"),
-                                          ("duplicate", "duplicate")])
+                                          ("duplicate", "step_order")])
 def test_invalid_transitions_never_reach_the_bag_and_are_counted(tmp_path, case, reason):
     rec, store = make(tmp_path)
     begin(rec)
@@ -171,7 +176,8 @@ def test_a_simulator_that_ends_the_episode_without_its_last_step_aborts_it(tmp_p
     rec, store = make(tmp_path)
     begin(rec)
     step(rec, 0.0, 7, 0)
-    assert aborted(rec.on_summary(0.1, b"s", 7, True, 1, 5))
+    assert rejected(rec.on_summary(0.1, b"s", 7, True, 1, 5)) == ["reject-summary"]   # not what was recorded
+    assert aborted(rec.on_summary(0.1, b"s", 7, True, 1, 1))
     assert store["saved"] == []
 
 

@@ -20,10 +20,13 @@ than that).
 
 Liveness (:mod:`dac_ros.liveness`): :meth:`OnlineLearner.tick` is called with the time
 now and then: a simulator that owes a transition for ``step_timeout`` gets its command
-again (a lost command); a step that arrives after a gap (a lost transition), a
-simulator whose episode restarted under it, or ``step_retries`` unanswered re-sends
-abort the episode (a training episode is cut there, as by a time limit; an evaluation
-episode is run again with the same seed) and reset the simulator; an unanswered reset
+again (a lost command). A transition is taken only if it continues the running episode
+exactly (its id, the next step number, the last observation, the action commanded);
+anything else is refused and counted, never acted on, so a flood of bad messages cannot
+stall training. After ``step_retries`` unanswered re-sends (a lost transition, a
+simulator that restarted or died) the episode is aborted (a training episode is cut
+there, as by a time limit; an evaluation episode is run again with the same seed) and
+the simulator reset; an unanswered reset
 is asked again after ``reply_timeout``; a simulator silent for ``peer_timeout`` raises
 :class:`~dac_ros.liveness.PeerGone`. Lockstep training never waits forever.
 """
@@ -104,6 +107,10 @@ class _Sim:
     asked_at: float | None = None                # when (None: the clock has not ticked since)
     retries: int = 0
     heard_at: float | None = None                # last answer or transition from it
+
+
+#: How far a simulator's recorded action may be from the command (float32 round trips through m/s).
+ACTION_TOLERANCE = 1e-4
 
 
 class RejectedTransition(Rejected):
@@ -267,18 +274,22 @@ class OnlineLearner:
         if sim.phase is not Phase.RUNNING:
             raise self._reject("unexpected", f"transition of episode {episode_id} on {sim_name!r}, which is not "
                                              f"running an episode")
+        # Nothing that arrives aborts an episode (a flood of garbage must not stall training): a step that
+        # does not continue the running episode exactly is refused, and the liveness timeouts recover
+        # from whatever was lost (a command, a transition, a restarted simulator).
         if episode_id != sim.episode_id:
-            if step == 0:  # the simulator started another episode under us: it restarted or was reset
-                return self._abort(sim, "restarted", f"a new episode {episode_id} began on the simulator")
             raise self._reject("episode_id", f"transition of episode {episode_id} on {sim_name!r}, which is not "
                                              f"the running episode ({sim.episode_id})")
-        if step < sim.step:
-            if step == 0:  # the episode started over: a simulator restarted with the same episode id
-                return self._abort(sim, "restarted", f"step 0 of episode {episode_id} arrived again")
-            raise self._reject("duplicate", f"step {step} of episode {episode_id} on {sim_name!r} again; "
-                                            f"expected {sim.step}")
-        if step > sim.step:
-            return self._abort(sim, "lost_step", f"step {step} arrived, expected {sim.step} (a transition was lost)")
+        if step != sim.step:
+            raise self._reject("step_order", f"step {step} of episode {episode_id} on {sim_name!r}; expected "
+                                             f"{sim.step}")
+        if sim.obs is not None and not np.array_equal(obs, sim.obs):
+            raise self._reject("discontinuous", f"step {step} on {sim_name!r} does not start from the last "
+                                                "observation")
+        asked = sim.last_output.action if isinstance(sim.last_output, Command) else None
+        if asked is not None and not np.allclose(act, asked, atol=ACTION_TOLERANCE):
+            raise self._reject("action_mismatch", f"step {step} on {sim_name!r} applied {act.tolist()}, not the "
+                                                  f"command {asked.tolist()}")
         sim.step += 1
         sim.episode_return += float(reward)
         ended = bool(terminated or truncated)

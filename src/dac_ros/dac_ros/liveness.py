@@ -3,7 +3,7 @@
 Whatever waits for a peer (a transition after a command, a reset answer, a pose stream)
 has a timeout, a warning that names what it waits for and from whom, and a recovery:
 the command is sent again, the reset asked again; an episode that cannot be continued
-(a lost step, a simulator that restarted) is ended as *aborted*, never merged with
+(a lost step, a simulator that restarted: the awaited step never comes) is ended as *aborted*, never merged with
 another and never saved as complete. A peer silent for ``peer_timeout`` is gone for
 good: the node says so and exits 1 (after saving what it has).
 """
@@ -19,7 +19,7 @@ class LivenessConfig:
     """Timeouts and retries of every wait for a simulator."""
 
     reply_timeout: float = documented(5.0, "Seconds to wait for a reset_episode answer before asking again.", positive)
-    step_timeout: float = documented(2.0, "Seconds without the awaited transition before acting on it (the learner "
+    step_timeout: float = documented(1.0, "Seconds without the awaited transition before acting on it (the learner "
                                      "sends its command again; the recorder warns, then aborts the episode after "
                                      "step_retries more such periods).", positive)
     step_retries: int = documented(3, "Times the step_timeout may pass for one step before the episode is aborted "

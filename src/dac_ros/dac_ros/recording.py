@@ -13,10 +13,13 @@ One episode, one bag::
 
 A step enters the bag only if it belongs to the episode the reset answered with, comes
 in order (0, 1, 2, ...) and has finite values of the right sizes; rejected steps are
-counted. The episode is *aborted* (its bag deleted, never saved as complete) when it
-cannot be whole: a step was lost (a gap), the simulator restarted (its episode ids or
-step numbers went back, or its reset service vanished), it ended the episode without
-a last step, or no step came for ``step_timeout x (step_retries + 1)`` seconds. A
+counted. A step enters the bag only if it continues the episode exactly: the reset's
+episode id, the next step number, starting from the last step's observation; nothing
+else is written, and no single message can end an episode (a flood of bad messages
+cannot). The episode is *aborted* (its bag deleted, never saved as complete) when it
+cannot be whole: no good step came for ``step_timeout x (step_retries + 1)`` seconds
+(a step was lost, the simulator restarted or died), the simulator's reset service
+vanished, or the simulator ended the episode without sending its last step. A
 saved bag's metadata is derived from what was written: its length is the number of
 transitions in it, its success the last step's (or the simulator's summary, when that
 agrees on the length).
@@ -117,6 +120,7 @@ class _Episode:
     episode_id: int
     target: int
     obs_dim: int
+    last_obs: np.ndarray        # where the next step must start (the reset's observation, then each step's end)
     writer: Any
     started_wall: float
     started: float
@@ -194,7 +198,7 @@ class EpisodeRecording:
             return [Log("error", "reset", "reset_episode answered with an empty or non-finite observation")]
         name = f"episode_{self.index:06d}"
         writer = self.open_writer(self.session_dir / name)
-        self.episode = _Episode(self.index, int(episode_id), int(target), obs.size, writer, time.time(), now,
+        self.episode = _Episode(self.index, int(episode_id), int(target), obs.size, obs, writer, time.time(), now,
                                 last_step_at=now)
         self._poses_at_start = dict(self.pose_rejections())
         self.state = State.RECORDING
@@ -217,28 +221,27 @@ class EpisodeRecording:
             self.last_id_seen = max(int(episode_id), self.last_id_seen or 0)
             return []
         try:
-            checked_step(observation, action, next_observation, ep.obs_dim, ACT_DIM)
+            obs, _, next_obs = checked_step(observation, action, next_observation, ep.obs_dim, ACT_DIM)
             if not np.isfinite(reward):
                 raise Rejected("non_finite", "reward is NaN or inf")
         except Rejected as error:
             return self._reject(error.reason, f"rejected a transition: {error}")
+        # Nothing that arrives aborts an episode by itself (a flood of bad messages must not end one): a
+        # step that does not continue it exactly is refused; the liveness timeouts end an episode that
+        # stopped receiving good steps (a lost step, a restarted simulator).
         if episode_id != ep.episode_id:
             if episode_id < ep.episode_id and not ep.got_first_step:
                 return []  # an earlier episode's step still in flight
-            return self._abort(now, "restarted", f"a step of simulator episode {episode_id} arrived while "
-                                                 f"recording episode {ep.episode_id} (the simulator restarted or "
-                                                 "was reset by someone else)")
-        if step < ep.steps:
-            if step == 0:
-                return self._abort(now, "restarted", f"step 0 of episode {episode_id} arrived again (the simulator "
-                                                     "restarted)")
-            return self._reject("duplicate", f"rejected a transition: step {step} again (expected {ep.steps})")
-        if step > ep.steps:
-            return self._abort(now, "lost_step", f"step {step} arrived, expected {ep.steps} (a transition was "
-                                                 "lost; the bag would have a gap)")
+            return self._reject("episode_id", f"rejected a transition of simulator episode {episode_id} while "
+                                              f"recording episode {ep.episode_id}")
+        if step != ep.steps:
+            return self._reject("step_order", f"rejected a transition: step {step} (expected {ep.steps})")
+        if not np.array_equal(obs, ep.last_obs):
+            return self._reject("discontinuous", f"rejected a transition: step {step} does not start from the "
+                                                 "last observation")
         ep.writer.write(self.topics["transition"], TRANSITION_TYPE, time.time_ns(), data)
         ep.steps += 1
-        ep.got_first_step, ep.last_step_at = True, now
+        ep.got_first_step, ep.last_step_at, ep.last_obs = True, now, next_obs
         self.last_id_seen = int(episode_id)
         if terminated or truncated:
             self.state = State.ENDING
@@ -252,8 +255,11 @@ class EpisodeRecording:
         if ep is None or episode_id != ep.episode_id or self.state not in (State.RECORDING, State.ENDING):
             return []
         if self.state is State.RECORDING:
+            if length != ep.steps:
+                return self._reject("summary", f"rejected a summary of episode {episode_id} with {length} steps "
+                                               f"({ep.steps} recorded, no last step)")
             return self._abort(now, "ended_early", f"the simulator ended episode {episode_id} after {length} steps "
-                                                   f"before its last step reached the recorder")
+                                                   f"without a last step (reset by someone else?)")
         ep.writer.write(self.topics["summary"], SUMMARY_TYPE, time.time_ns(), data)
         assert ep.ending is not None
         ep.ending["summary"] = {"success": bool(success), "target": int(target), "length": int(length)}

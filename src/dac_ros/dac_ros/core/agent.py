@@ -255,7 +255,8 @@ class DACAgent:
             num_updates = self.pending_updates
         if num_updates <= 0 or len(self.replay) == 0:
             return {}
-        if self.config.imitation and self.expert is None:
+        if self.expert is None and self.discriminator_optimizer is not None:
+            # (A fixed discriminator has nothing to train: its rewards need no demonstrations.)
             raise RuntimeError(f"reward {self.config.reward!r} needs expert episodes")
         extra = num_updates - self.pending_updates
         if extra > 0:  # explicit updates beyond the booked ones
