@@ -45,16 +45,20 @@ def test_online_training_over_ros_beats_the_random_policy(node_process, tmp_path
     assert evals[-1]["success_rate"] >= 0.5, [(r["env_steps"], r["success_rate"]) for r in evals]
 
 
-@pytest.mark.parametrize("case", ["short_observation", "nan_action", "unknown_episode"])
-def test_bad_transitions_are_rejected_by_the_node_and_never_stored(node_process, ros_client, tmp_path, case):
+@pytest.mark.parametrize("case, reason", [("short_observation", "shape"), ("nan_action", "non_finite"),
+                                          ("unknown_episode", "episode_id")])
+def test_bad_transitions_are_rejected_by_the_node_and_never_stored(node_process, ros_client, tmp_path, case, reason):
     """Bad messages flooding the transition topic of a running learner: warned about, never stored,
     and training goes on to its budget. (Each rejection reason on its own: test_learner_online.)"""
     import torch
-    from rclpy.qos import QoSProfile, QoSReliabilityPolicy
+    from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 
-    from dac_msgs.msg import Transition
+    from dac_msgs.msg import TrainingStatus, Transition
 
     run_dir = tmp_path / "run"
+    statuses = []
+    ros_client.node.create_subscription(TrainingStatus, "/training_status", statuses.append, QoSProfile(
+        depth=10, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
     # The learner first, alone: it waits for the simulator, so the bad messages surely meet it running.
     learner = node_process("dac_ros", "dac_learner", "--ros-args", "-p", "sim_namespaces:=['/s0']",
                            "-p", f"run_dir:={run_dir}", "-p", "scripted_demos:=2", "-p", "total_steps:=400",
@@ -64,6 +68,7 @@ def test_bad_transitions_are_rejected_by_the_node_and_never_stored(node_process,
                                            QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE))
     marker = 7.0  # no simulator observation has every entry at 7 (positions are metres, rotations in [-1, 1])
     bad = Transition()
+    # Each case breaks one thing only, so it reaches its own check (values are checked before ids).
     bad.episode_id, bad.step = 10**9 if case == "unknown_episode" else 0, 0
     size = 41 if case == "short_observation" else 42
     bad.observation = [marker] * size
@@ -80,6 +85,10 @@ def test_bad_transitions_are_rejected_by_the_node_and_never_stored(node_process,
         ros_client.spin_for(0.05)
     assert _wait_exit(learner, 1) == 0, learner.log()[-4000:]
     assert "rejected a transition" in learner.log()
+    ros_client.spin_for(0.5)
+    rejected = {s.name: s.value for s in statuses[-1].statistics if s.name.startswith("rejected_")}
+    assert rejected.get(f"rejected_{reason}", 0) > 0 and set(rejected) <= {f"rejected_{reason}", "rejected_unexpected"}, \
+        rejected
     agent_state = torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=True)
     rows = agent_state["replay"]["data"].numpy()
     assert np.isfinite(rows).all()
