@@ -65,10 +65,10 @@ def test_three_episodes_recorded_and_equal_to_what_the_simulator_published(node_
         for proc in procs:
             assert proc.alive(), proc.log()
         ros_client.spin_for(0.1)
-    ros_client.spin_for(0.5)
-
     episodes = [e for bag in find_bags([session]) for e in read_bag(bag).episodes]
     assert len(episodes) == 3
+    wanted = {(e.episode_id, step) for e in episodes for step in range(e.length)}
+    assert ros_client.spin_until(lambda: wanted <= set(published), timeout=30), sorted(wanted - set(published))[:5]
     # The operator drives the arm through the recorder: most episodes end in success, not the time limit.
     assert sum(e.success for e in episodes) >= 2, [(e.length, e.success) for e in episodes]
     for episode in episodes:

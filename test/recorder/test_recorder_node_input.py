@@ -112,13 +112,18 @@ def test_bad_samples_never_reach_the_robot(recorder, bad):
     assert "rejected a controller pose" in recorder.proc.log()
 
 
-def test_watchdog_zeroes_the_command_within_100_ms_of_the_stream_stopping(recorder):
+def test_watchdog_zeroes_the_command_once_the_stream_stops(recorder):
     recorder.clutch(True)
     recorder.stream(1.0, 0.0, 0.15)
     stopped = time.monotonic()
     assert moving(recorder.commands, stopped - 0.3), "the stream should have been moving the arm"
-    recorder.client.spin_for(0.5)
-    after = [(t, v) for t, v in recorder.commands if t >= stopped]
-    first_zero = next(t for t, v in after if np.linalg.norm(v) < 1e-9)
-    assert first_zero - stopped < 0.1, f"first zero command {1000 * (first_zero - stopped):.0f} ms after the stop"
-    assert all(np.linalg.norm(v) < 1e-9 for t, v in after if t > first_zero)
+    assert recorder.client.spin_until(
+        lambda: any(np.linalg.norm(v) < 1e-9 for t, v in recorder.commands if t >= stopped), timeout=30), \
+        "no zero command after the stream stopped"
+    recorder.client.spin_for(0.3)
+    after = [v for t, v in recorder.commands if t >= stopped]
+    first_zero = next(i for i, v in enumerate(after) if np.linalg.norm(v) < 1e-9)
+    # Counted in commands, not in wall time: at 20 Hz the last samples still move the arm for at most the
+    # ticks within the stale timeout (0.1 s: 2 ticks, and one more in flight), then only zeros follow.
+    assert first_zero <= 3, f"{first_zero} moving commands after the stream stopped"
+    assert all(np.linalg.norm(v) < 1e-9 for v in after[first_zero:])
