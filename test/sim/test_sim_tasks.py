@@ -143,9 +143,13 @@ def test_demonstrations_have_the_contract_shape_and_replay_exactly(task):
 
 def test_expert_noise_is_seeded_and_bounded():
     a, b = make_expert("KukaReach-v0", noise=0.5, seed=3), make_expert("KukaReach-v0", noise=0.5, seed=3)
-    observation = np.zeros(42, np.float32)              # a hand-made Reach observation, target block 0
-    observation[36] = 1.0
-    observation[0:3] = [0.1, -0.2, -0.15]                     # the target 10 cm ahead, 20 cm right, 15 cm down (m)
+    from dac_kuka_sim.layout import observation_layout, one_hot
+
+    layout = observation_layout("KukaReach-v0")
+    observation = np.zeros(layout.dim, np.float32)      # a hand-made Reach observation, target block 0
+    observation[layout["target"]] = one_hot(0)
+    observation[layout["block_0_pos"]] = np.array([0.1, -0.2, -0.15]) / layout.field("block_0_pos").scale
+    # (block 0 10 cm ahead, 20 cm right, 15 cm down of the tool, in metres)
     actions = np.array([a.act(observation) for _ in range(50)])
     np.testing.assert_array_equal(actions, [b.act(observation) for _ in range(50)])
     assert np.all(np.abs(actions) <= 1) and actions.std(axis=0).min() > 0.1
@@ -153,4 +157,4 @@ def test_expert_noise_is_seeded_and_bounded():
     # straight at the point 3.5 cm above the block, 2 cm per step on the longest axis
     np.testing.assert_allclose(clean, np.array([0.1, -0.2, -0.115]) / 0.2 * (0.02 / 0.03), rtol=1e-5)
     with pytest.raises(ValueError):
-        make_expert("KukaReach-v0").act(np.zeros(39))
+        make_expert("KukaReach-v0").act(np.zeros(layout.dim - 3))
