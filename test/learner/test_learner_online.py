@@ -101,7 +101,7 @@ def test_several_simulators_share_one_buffer_and_respect_the_budget_and_seeds():
             assert LOOP.eval_seed <= seed < LOOP.eval_seed + LOOP.eval_episodes
 
 
-def test_updates_wait_for_evaluation_and_simulators_wait_for_the_backlog():
+def test_updates_wait_for_evaluation_episodes():
     agent = small_agent()
     learner = OnlineLearner(agent, ["a"], PointReach.obs_dim, PointReach.act_dim, OnlineConfig(loop=LOOP))
     outputs = learner.start()
@@ -114,13 +114,14 @@ def test_updates_wait_for_evaluation_and_simulators_wait_for_the_backlog():
     assert learner.run_updates(10) == {} and agent.pending_updates == 5
 
 
-def started_learner(**liveness):
+def started_learner(max_update_lag: int = 100, **liveness):
     """A learner training on simulator "a" (no initial evaluation), its first command sent."""
     agent = small_agent()
     loop = LoopConfig(total_steps=600, eval_episodes=1, eval_seed=0, train_seed=0, dense_eval_every=0,
                       eval_every=10_000)
     learner = OnlineLearner(agent, ["a"], PointReach.obs_dim, PointReach.act_dim,
-                            OnlineConfig(loop=loop, liveness=LivenessConfig(**liveness)))
+                            OnlineConfig(loop=loop, max_update_lag=max_update_lag,
+                                         liveness=LivenessConfig(**liveness)))
     learner.next_eval = 10_000  # skip the initial evaluation: train at once
     learner.tick(0.0)
     [reset] = learner.start()
@@ -210,7 +211,21 @@ def test_an_unanswered_reset_is_asked_again_and_a_silent_simulator_ends_the_run(
         learner.tick(11.0)
 
 
-def test_live_demonstrations_grow_the_expert_buffer():
+def test_a_simulator_waits_while_updates_are_owed_and_goes_on_once_they_ran():
+    learner, agent, cmd, args = started_learner(max_update_lag=2)
+    agent._owed = agent._owed_td3 = 5.0                 # more updates owed than the lag allows
+    assert learner.on_transition(**args) == []          # the step is taken, the next command held back
+    assert agent.env_steps == 1
+    polls = 0
+    while agent.pending_updates > 2:                    # held while above the lag, however long it takes
+        assert learner.poll() == []
+        learner.run_updates(1)
+        polls += 1
+    [released] = learner.poll()                         # at the lag: the simulator gets its command
+    assert isinstance(released, Command) and polls > 1 and agent.td3_steps == 3
+
+
+def test_the_agent_grows_its_expert_buffer_with_more_demonstrations():
     cfg = variant("dac", AgentConfig(subsampling=1, td3=TD3Config(actor_hidden=(8,), critic_hidden=(8,))))
     agent = DACAgent(PointReach.obs_dim, PointReach.act_dim, cfg, point_reach_demonstrations(3, seed=1), seed=0)
     before = len(agent.expert)
