@@ -11,8 +11,6 @@ from __future__ import annotations
 import argparse
 import os
 import random
-import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -23,6 +21,8 @@ import numpy as np
 import pybullet as p
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+from node_processes import ros2run, stop  # noqa: E402
 from report import markdown_table, write_section  # noqa: E402
 
 from dac_kuka_sim.diagnostics import probe_action_fidelity  # noqa: E402
@@ -204,10 +204,9 @@ def bench_node(quick: bool) -> None:
     env_vars = dict(os.environ, ROS_DOMAIN_ID=str(random.SystemRandom().randint(101, 200)),
                     ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
     os.environ.update({k: env_vars[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
-    log = tempfile.NamedTemporaryFile("w+", prefix="bench_sim_node.", suffix=".log", delete=False)
-    print(f"kuka_sim log: {log.name}")
-    proc = subprocess.Popen([str(ROOT / "tools" / "bin" / "ros2run"), "dac_kuka_sim", "kuka_sim", "--ros-args",
-                             "-p", "auto_reset:=false"], env=env_vars, stdout=log, stderr=subprocess.STDOUT)
+    log = Path(tempfile.mkdtemp(prefix="bench_sim_node.")) / "kuka_sim.log"
+    print(f"kuka_sim log: {log}")
+    proc = ros2run("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "auto_reset:=false", log=log, env=env_vars)
     rclpy.init()
     node = rclpy.create_node("bench_sim_client")
     executor = SingleThreadedExecutor()
@@ -276,8 +275,7 @@ def bench_node(quick: bool) -> None:
             t_local.append(inprocess_run(env))
     finally:
         env.close()
-        proc.send_signal(signal.SIGINT)
-        code = proc.wait(20)
+        code = stop(proc)
         node.destroy_node()
         rclpy.try_shutdown()
     lat_ms = np.array(lat) * 1000

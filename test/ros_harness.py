@@ -1,20 +1,23 @@
 """Helpers for tests that start ROS 2 processes and talk to them over DDS."""
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
+import sys
 import time
 import uuid
 from pathlib import Path
 from typing import Callable
 
 ROOT = Path(__file__).resolve().parent.parent
-ROS2RUN = ROOT / "tools" / "bin" / "ros2run"
+sys.path.insert(0, str(ROOT / "tools"))
+import node_processes  # noqa: E402  (the one way nodes are started and stopped)
+
+ROS2RUN = node_processes.ROS2RUN
 
 
 class NodeProcess:
-    """A node started in its own process; output goes to a log file."""
+    """A node started in its own process (tools/node_processes.py); output goes to a log file."""
 
     def __init__(self, popen: subprocess.Popen, log_path: Path, name: str):
         self.popen = popen
@@ -29,27 +32,14 @@ class NodeProcess:
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 15.0) -> int:
         """Send ``sig`` and wait; kill after ``timeout`` s. Returns the exit code."""
-        if self.popen.poll() is None:
-            self.popen.send_signal(sig)
-            try:
-                self.popen.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.popen.kill()
-                self.popen.wait()
-        return self.popen.returncode
+        return node_processes.stop(self.popen, sig, timeout)
 
 
 def start_node(package: str, executable: str, *args: str, log_dir: Path,
                env: dict[str, str] | None = None) -> NodeProcess:
     """Start ``ros2run package executable args...`` with the test's ROS environment."""
     log_path = Path(log_dir) / f"{package}.{executable}.{uuid.uuid4().hex[:6]}.log"
-    full_env = dict(os.environ)
-    full_env["PYTHONUNBUFFERED"] = "1"
-    if env:
-        full_env.update(env)
-    with open(log_path, "wb") as log_file:
-        popen = subprocess.Popen([str(ROS2RUN), package, executable, *args], stdout=log_file,
-                                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=full_env)
+    popen = node_processes.ros2run(package, executable, *args, log=log_path, env=env)
     return NodeProcess(popen, log_path, f"{package}/{executable}")
 
 
