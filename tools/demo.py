@@ -38,7 +38,7 @@ from node_processes import ROOT, ros2run, stop
 #: a detour toward a wrong block in 15% of episodes, a pause in 25% of moves); ``practised``
 #: moves faster, without detours and rarely pauses.
 OPERATORS = {
-    "practised": ("speed_min:=0.2", "speed_max:=0.3", "detour_probability:=0.0", "hesitation_probability:=0.05"),
+    "practised": ("speed_range:=[0.2, 0.3]", "detour_probability:=0.0", "hesitation_probability:=0.05"),
     "novice": (),
 }
 

@@ -30,41 +30,39 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dac_ros.core.config import documented, non_negative, positive, unit_interval
 from dac_ros.teleop import rotation_from_rpy
+
+
+def _range(value) -> str | None:
+    return None if len(value) == 2 and 0 <= value[0] <= value[1] else "must be [low, high] with 0 <= low <= high"
 
 
 @dataclass(frozen=True)
 class OperatorConfig:
     """How the synthetic operator behaves (SI units)."""
 
-    scale: float = 1.0
-    """Must equal the recorder's scale (robot metres per hand metre)."""
-    device_to_robot_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """Must equal the recorder's rotation from the controller frame to the robot frame."""
-    speed_range: tuple[float, float] = (0.10, 0.22)
-    """Hand speed of a move, drawn uniformly per move (m/s of the tool)."""
-    reaction_delay_range: tuple[float, float] = (0.3, 0.9)
-    """Delay before the first move of an episode (s)."""
-    curvature: float = 0.35
-    """Sideways offset of a path's Bezier control point, as a fraction of the move's length (max)."""
-    hesitation_probability: float = 0.25
-    """Chance that a move pauses once midway."""
-    hesitation_range: tuple[float, float] = (0.2, 0.6)
-    """Length of a pause (s)."""
-    detour_probability: float = 0.15
-    """Chance per episode of first heading toward a wrong block (Reach) for part of the way."""
-    tremor_amplitude: float = 0.0008
-    """Amplitude of the 8-12 Hz tremor (m)."""
-    sensor_noise: float = 0.0003
-    """Standard deviation of white noise on every sample (m)."""
-    drift_std: float = 0.002
-    """Stationary standard deviation of a slow drift of the hand (m)."""
-    reclutch_radius: float = 0.25
-    """The operator re-clutches when the hand is this far from its comfortable spot (m)."""
-    aim_height: float = 0.035
-    """Reach: aim this far above the target block's centre (m)."""
-    aim_jitter: float = 0.008
-    """Reach: random offset of the aim point per episode (m)."""
+    scale: float = documented(1.0, "Must equal the recorder's scale (robot metres per hand metre).", positive)
+    device_to_robot_rpy: tuple[float, float, float] = documented((0.0, 0.0, 0.0),
+        "Must equal the recorder's rotation from the controller frame to the robot frame.")
+    speed_range: tuple[float, float] = documented((0.10, 0.22),
+        "Hand speed of a move, drawn uniformly per move (m/s of the tool).", _range)
+    reaction_delay_range: tuple[float, float] = documented((0.3, 0.9),
+        "Delay before the first move of an episode (s).", _range)
+    curvature: float = documented(0.35,
+        "Sideways offset of a path's Bezier control point, as a fraction of the move's length (max).", non_negative)
+    hesitation_probability: float = documented(0.25, "Chance that a move pauses once midway.", unit_interval)
+    hesitation_range: tuple[float, float] = documented((0.2, 0.6), "Length of a pause (s).", _range)
+    detour_probability: float = documented(0.15,
+        "Chance per episode of first heading toward a wrong block (Reach) for part of the way.", unit_interval)
+    tremor_amplitude: float = documented(0.0008, "Amplitude of the 8-12 Hz tremor (m).", non_negative)
+    sensor_noise: float = documented(0.0003, "Standard deviation of white noise on every sample (m).", non_negative)
+    drift_std: float = documented(0.002,
+        "Stationary standard deviation of a slow drift of the hand (m).", non_negative)
+    reclutch_radius: float = documented(0.25,
+        "The operator re-clutches when the hand is this far from its comfortable spot (m).", positive)
+    aim_height: float = documented(0.035, "Reach: aim this far above the target block's centre (m).")
+    aim_jitter: float = documented(0.008, "Reach: random offset of the aim point per episode (m).", non_negative)
 
 
 @dataclass

@@ -14,28 +14,30 @@ recorder cannot tell it from a device; it is not the scripted expert.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
 
 from dac_ros.node_runner import run_node
-from dac_ros.ros_params import Param, declare_all
+from dac_ros.core.config import documented, non_empty, one_of, positive
+from dac_ros.ros_params import dataclass_from_params, dataclass_params, declare_all
 from dac_ros.synthetic_operator import OperatorConfig, SyntheticOperator
 
-PARAMS = [
-    Param("task", "KukaReach-v0", "Task the operator solves (KukaReach-v0 or KukaPushNext-v0)."),
-    Param("seed", 0, "Seed of the operator's behaviour."),
-    Param("rate", 90.0, "Publishing rate of the pose stream and clutch (Hz)."),
-    Param("pose_topic", "controller_pose", "Pose topic to publish (geometry_msgs/PoseStamped)."),
-    Param("clutch_topic", "controller_clutch", "Clutch topic to publish (std_msgs/Bool)."),
-    Param("scale", 1.0, "The recorder's scale (robot metres per controller metre)."),
-    Param("device_to_robot_rpy", [0.0, 0.0, 0.0], "The recorder's controller-to-robot rotation (rad)."),
-    Param("speed_min", 0.10, "Slowest hand speed of a move (m/s)."),
-    Param("speed_max", 0.22, "Fastest hand speed of a move (m/s)."),
-    Param("detour_probability", 0.15, "Chance per episode of first heading toward a wrong block."),
-    Param("hesitation_probability", 0.25, "Chance that a move pauses once midway."),
-]
+@dataclass
+class SyntheticTeleopSettings:
+    """The node's own settings; the operator's behaviour is an OperatorConfig (parameters of both)."""
+
+    task: str = documented("KukaReach-v0", "Task the operator solves (KukaReach-v0 or KukaPushNext-v0).",
+                           one_of("KukaReach-v0", "KukaPushNext-v0"))
+    seed: int = documented(0, "Seed of the operator's behaviour.")
+    rate: float = documented(90.0, "Publishing rate of the pose stream and clutch (Hz).", positive)
+    pose_topic: str = documented("controller_pose", "Pose topic to publish (geometry_msgs/PoseStamped).", non_empty)
+    clutch_topic: str = documented("controller_clutch", "Clutch topic to publish (std_msgs/Bool).", non_empty)
+
+
+PARAMS = dataclass_params("", SyntheticTeleopSettings()) + dataclass_params("", OperatorConfig())
 
 
 class SyntheticTeleop(Node):
@@ -46,21 +48,17 @@ class SyntheticTeleop(Node):
         from std_msgs.msg import Bool
 
         self._pose_type, self._bool_type = PoseStamped, Bool
-        p = declare_all(self, PARAMS)
-        if not p["rate"] > 0:
-            raise ValueError(f"parameter rate must be > 0, not {p['rate']}")
-        config = OperatorConfig(scale=p["scale"], device_to_robot_rpy=tuple(p["device_to_robot_rpy"]),
-                                speed_range=(p["speed_min"], p["speed_max"]),
-                                detour_probability=p["detour_probability"],
-                                hesitation_probability=p["hesitation_probability"])
-        self.operator = SyntheticOperator(task=p["task"], seed=p["seed"], config=config)
-        self.pose_pub = self.create_publisher(PoseStamped, p["pose_topic"], qos_profile_sensor_data)
-        self.clutch_pub = self.create_publisher(Bool, p["clutch_topic"], QoSProfile(
+        values = declare_all(self, PARAMS)
+        p = dataclass_from_params(SyntheticTeleopSettings(), "", values)
+        self.operator = SyntheticOperator(task=p.task, seed=p.seed,
+                                          config=dataclass_from_params(OperatorConfig(), "", values))
+        self.pose_pub = self.create_publisher(PoseStamped, p.pose_topic, qos_profile_sensor_data)
+        self.clutch_pub = self.create_publisher(Bool, p.clutch_topic, QoSProfile(
             depth=10, reliability=QoSReliabilityPolicy.RELIABLE))
         self.create_subscription(Transition, "transition", self.on_transition,
                                  QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE))
-        self.create_timer(1.0 / p["rate"], self.on_timer)
-        self.get_logger().info(f"synthetic operator for {p['task']} (seed {p['seed']}) at {p['rate']:g} Hz")
+        self.create_timer(1.0 / p.rate, self.on_timer)
+        self.get_logger().info(f"synthetic operator for {p.task} (seed {p.seed}) at {p.rate:g} Hz")
 
     def on_transition(self, msg) -> None:
         if msg.terminated or msg.truncated:
