@@ -127,7 +127,8 @@ def write_recording(path: Path, episodes: list[dict], namespace: str = "/sim0", 
 
 def failed(episode: dict, length: int) -> dict:
     """The episode cut at ``length`` steps by the time limit: unsuccessful."""
-    cut = {k: v[:length] for k, v in episode.items() if k in ("observations", "actions", "next_observations", "rewards")}
+    arrays = ("observations", "actions", "next_observations", "rewards")
+    cut = {k: v[:length] for k, v in episode.items() if k in arrays}
     return {**episode, **cut, "terminated": False, "truncated": True, "success": False}
 
 

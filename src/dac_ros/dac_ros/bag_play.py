@@ -727,7 +727,8 @@ def add_play_command(subparsers) -> None:
                       help="before the first message, wait until N subscribers matched TOPIC (a published "
                            "name, after --remap, or /clock); repeatable")
     play.add_argument("--wait-timeout", default=str(DEFAULT_WAIT_TIMEOUT_S), metavar="S",
-                      help=f"give up waiting for subscribers after S seconds (exit 1); default {DEFAULT_WAIT_TIMEOUT_S:g}")
+                      help="give up waiting for subscribers after S seconds (exit 1); "
+                           f"default {DEFAULT_WAIT_TIMEOUT_S:g}")
     bag_cli._filters(play)
     play.set_defaults(func=cmd_play)
 
