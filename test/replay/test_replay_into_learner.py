@@ -78,8 +78,6 @@ def test_expert_buffer_from_a_replay_equals_the_one_loaded_from_the_files(buffer
     np.testing.assert_array_equal(live_data[:, others], file_data[:, others])
 
 
-@pytest.mark.xfail(strict=True, reason="dac_learner's live demonstrations leave the environment reward at 0 "
-                                       "(Transition.reward is not passed on); the files carry it. Unused by imitation.")
 def test_expert_buffer_rewards_from_a_replay_equal_the_files(buffers):
     live, files, wrapped = buffers
     reward = 2 * wrapped + 3

@@ -315,7 +315,8 @@ class DacLearner(Node):
             return
         try:
             episode = self.live.add(int(msg.episode_id), int(msg.step), msg.observation, msg.action,
-                                    msg.next_observation, bool(msg.terminated), bool(msg.truncated))
+                                    msg.next_observation, bool(msg.terminated), bool(msg.truncated),
+                                    float(msg.reward))
         except Rejected as error:
             self.get_logger().warning(f"rejected a demonstration step: {error}", throttle_duration_sec=WARN_EVERY_S)
             return

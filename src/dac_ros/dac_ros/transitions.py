@@ -55,16 +55,18 @@ class EpisodeAssembler:
     act_dim: int
     max_open: int = 64
     rejected: Counter = field(default_factory=Counter)
-    _open: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = field(default_factory=dict)
+    _open: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]] = field(default_factory=dict)
 
     def add(self, episode_id: int, step: int, obs: Any, action: Any, next_obs: Any, terminated: bool,
-            truncated: bool) -> Any:
+            truncated: bool, reward: float = 0.0) -> Any:
         """Add one step; returns the finished Episode on its last step, else ``None``.
         Raises :class:`Rejected` (and counts it) for a bad step or one out of order."""
         from dac_ros.core.episodes import Episode
 
         try:
             o, a, n = checked_step(obs, action, next_obs, self.obs_dim, self.act_dim)
+            if not np.isfinite(reward):
+                raise Rejected("non_finite", "reward is NaN or inf")
             steps = self._open.get(int(episode_id))
             expected = 0 if steps is None else len(steps)
             if int(step) != expected:
@@ -78,10 +80,10 @@ class EpisodeAssembler:
             if len(self._open) >= self.max_open:  # forget the oldest unfinished episode
                 self._open.pop(next(iter(self._open)))
             steps = self._open[int(episode_id)] = []
-        steps.append((o, a, n))
+        steps.append((o, a, n, float(reward)))
         if not (terminated or truncated):
             return None
         del self._open[int(episode_id)]
         return Episode(observations=np.stack([s[0] for s in steps]), actions=np.stack([s[1] for s in steps]),
                        next_observations=np.stack([s[2] for s in steps]), terminated=bool(terminated),
-                       truncated=not bool(terminated))
+                       truncated=not bool(terminated), rewards=np.array([s[3] for s in steps], np.float32))
