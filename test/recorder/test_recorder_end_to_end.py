@@ -85,6 +85,15 @@ def test_three_episodes_recorded_and_equal_to_what_the_simulator_published(node_
     contents = read_bag(find_bags([session])[0])
     for topic in ("/controller_pose", "/controller_clutch", "/transition", "/episode_summary"):
         assert topic in contents.topics, contents.topics
+    # Each topic's QoS is the one its publisher offered, as rosbag2 records it.
+    import yaml
+
+    info = yaml.safe_load((find_bags([session])[0] / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    offered = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"][0]
+               for t in info["topics_with_message_count"]}
+    # (Discovery carries no history depth: rosbag2 records 0 for a discovered publisher too.)
+    assert offered["/transition"]["reliability"] in ("reliable", 1)
+    assert offered["/controller_pose"]["reliability"] in ("best_effort", 2)   # synthetic_teleop's sensor-data QoS
     assert any(msgtype == "geometry_msgs/msg/TwistStamped" for msgtype, _ in contents.topics.values())
 
 

@@ -18,10 +18,12 @@ class FakeWriter:
     def __init__(self, path: Path, store: dict):
         self.path, self.store = path, store
         self.messages: list[tuple[str, bytes]] = []
+        self.qos: dict = {}
         store["open"].append(self)
 
-    def write(self, topic, msgtype, stamp_ns, data):
+    def write(self, topic, msgtype, stamp_ns, data, qos=None):
         self.messages.append((topic, bytes(data)))
+        self.qos.setdefault(topic, qos)
 
     def close(self, metadata):
         self.store["saved"].append((self.path.name, self.messages, dict(metadata)))

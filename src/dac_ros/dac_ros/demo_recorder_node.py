@@ -39,7 +39,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from dac_kuka_sim.layout import LAYOUT_VERSION
 
-from dac_ros.bags import EpisodeBagWriter, next_episode_index
+from dac_ros.bags import EpisodeBagWriter, TopicQos, next_episode_index
 from dac_ros.liveness import LivenessConfig, PeerGone
 from dac_ros.node_runner import KeyedThrottle, run_node
 from dac_ros.recording import EpisodeRecording, Log, RecorderSettings, RequestReset
@@ -93,7 +93,7 @@ class DemoRecorder(Node):
             session_dir, s, dataclass_from_params(LivenessConfig(), "", values),
             open_writer=lambda path: EpisodeBagWriter(path, storage=s.storage), topics=self.topics,
             pose_rejections=lambda: {r.name.lower(): n for r, n in self.mapper.rejected.items()},
-            layout_version=LAYOUT_VERSION, first_index=next_episode_index(session_dir))
+            layout_version=LAYOUT_VERSION, first_index=next_episode_index(session_dir), offered_qos=self.offered_qos)
         self.cmd_pub = self.create_publisher(TwistStamped, "delta_twist_cmds", RELIABLE)
         # Best effort matches both reliable and best-effort device publishers; the depth
         # absorbs bursts of a 120 Hz stream while a bag write or a reset is under way.
@@ -112,6 +112,13 @@ class DemoRecorder(Node):
         self.get_logger().info(
             f"recording into {session_dir} ({s.storage}), operator {s.operator!r}; "
             f"teleop from {self.topics['pose']} + {self.topics['clutch']}")
+
+    def offered_qos(self, topic: str):
+        """The QoS ``topic``'s publisher offers (this node's own for the commands), as the bag stores it."""
+        if topic == self.topics["cmd"]:
+            return TopicQos.from_profile(RELIABLE)
+        publishers = [p for p in self.get_publishers_info_by_topic(topic) if p.node_name != self.get_name()]
+        return TopicQos.from_profile(publishers[0].qos_profile) if publishers else None
 
     # ------------------------------------------------------------------ teleop input
 

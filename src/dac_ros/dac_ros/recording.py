@@ -129,6 +129,7 @@ class _Episode:
     ending: dict[str, Any] | None = None
     got_first_step: bool = False
     rejected: Counter = field(default_factory=Counter)
+    topics_seen: set[str] = field(default_factory=set)
 
 
 class EpisodeRecording:
@@ -143,15 +144,18 @@ class EpisodeRecording:
         topics: ``{"transition": ..., "summary": ...}``: the resolved names steps are recorded under.
         pose_rejections: the teleop mapper's rejection counts so far (put into each bag's metadata).
         layout_version: the observation layout version recorded in the metadata.
+        offered_qos: ``topic -> QoS`` its publisher offers (stored in the bag's metadata as rosbag2
+            does), or ``None`` when unknown.
     """
 
     def __init__(self, session_dir: Path, settings: RecorderSettings, liveness: LivenessConfig,
                  open_writer: Callable[[Path], Any], topics: dict[str, str],
                  pose_rejections: Callable[[], dict[str, int]] = dict, layout_version: int = 0,
-                 first_index: int = 0):
+                 first_index: int = 0, offered_qos: Callable[[str], Any] = lambda topic: None):
         self.session_dir, self.s, self.live = Path(session_dir), settings, liveness
         self.open_writer, self.topics = open_writer, topics
         self.pose_rejections, self.layout_version = pose_rejections, layout_version
+        self.offered_qos = offered_qos
         self.state = State.IDLE
         self.index = first_index
         self.completed = 0
@@ -239,7 +243,7 @@ class EpisodeRecording:
         if not np.array_equal(obs, ep.last_obs):
             return self._reject("discontinuous", f"rejected a transition: step {step} does not start from the "
                                                  "last observation")
-        ep.writer.write(self.topics["transition"], TRANSITION_TYPE, time.time_ns(), data)
+        self._write(ep, self.topics["transition"], TRANSITION_TYPE, data)
         ep.steps += 1
         ep.got_first_step, ep.last_step_at, ep.last_obs = True, now, next_obs
         self.last_id_seen = int(episode_id)
@@ -260,7 +264,7 @@ class EpisodeRecording:
                                                f"({ep.steps} recorded, no last step)")
             return self._abort(now, "ended_early", f"the simulator ended episode {episode_id} after {length} steps "
                                                    f"without a last step (reset by someone else?)")
-        ep.writer.write(self.topics["summary"], SUMMARY_TYPE, time.time_ns(), data)
+        self._write(ep, self.topics["summary"], SUMMARY_TYPE, data)
         assert ep.ending is not None
         ep.ending["summary"] = {"success": bool(success), "target": int(target), "length": int(length)}
         return self._finish(now)
@@ -268,7 +272,7 @@ class EpisodeRecording:
     def record(self, topic: str, msgtype: str, data: bytes) -> None:
         """A teleop message (pose, clutch, command): into the bag while an episode is recording."""
         if self.state is State.RECORDING and self.episode is not None:
-            self.episode.writer.write(topic, msgtype, time.time_ns(), data)
+            self._write(self.episode, topic, msgtype, data)
 
     def stop(self, now: float, summary: Callable[[int, int, int], bytes]) -> tuple[bool, str, list[Output]]:
         """The operator ends the episode: keep it as a cut one. ``summary(episode_id, target, length)``
@@ -278,8 +282,7 @@ class EpisodeRecording:
             return False, "no episode is being recorded", []
         if ep.steps == 0:
             return False, "the episode has no step yet: discard it instead", []
-        ep.writer.write(self.topics["summary"], SUMMARY_TYPE, time.time_ns(), summary(ep.episode_id, ep.target,
-                                                                                       ep.steps))
+        self._write(ep, self.topics["summary"], SUMMARY_TYPE, summary(ep.episode_id, ep.target, ep.steps))
         ep.ending = {"terminated": False, "ended_by": "operator",
                      "summary": {"success": False, "target": ep.target, "length": ep.steps}}
         name = f"episode_{ep.index:06d}"
@@ -332,6 +335,13 @@ class EpisodeRecording:
             if sim_available:
                 outputs += self.start(now, sim_available)[2]
         return outputs
+
+    def _write(self, ep: _Episode, topic: str, msgtype: str, data: bytes) -> None:
+        if topic in ep.topics_seen:
+            ep.writer.write(topic, msgtype, time.time_ns(), data)
+        else:  # the topic's first message: its QoS goes into the metadata
+            ep.topics_seen.add(topic)
+            ep.writer.write(topic, msgtype, time.time_ns(), data, qos=self.offered_qos(topic))
 
     # ------------------------------------------------------------------ endings
     def _reject(self, reason: str, text: str) -> list[Output]:
