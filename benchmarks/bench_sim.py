@@ -60,7 +60,8 @@ def bench_fidelity(quick: bool) -> None:
         ["closest approach of any joint to its limit", f"{s['min_joint_margin_rad']:.3f} rad"],
         ["worst tool point - commanded target after a step", f"{1000 * s['max_tracking_error_m']:.3f} mm"],
     ]
-    body = (f"One control step (10 Hz, 24 substeps at 240 Hz, max step {100 * step:g} cm) at each of "
+    body = ("Command: `python benchmarks/bench_sim.py --only fidelity`. "
+            f"One control step (10 Hz, 24 substeps at 240 Hz, max step {100 * step:g} cm) at each of "
             f"{s['points']} grid points spanning the workspace box {env.config.workspace_low} - "
             f"{env.config.workspace_high} m (faces and corners included), {s['probes']} probes "
             f"(axis-aligned full steps and random actions; probes clipped to under half a step at a face are "
@@ -173,7 +174,8 @@ def bench_throughput(quick: bool) -> None:
         rows.append([task, f"{steps / me:,.0f}", f"{steps / mr:,.0f}", f"{100 * (me / mr - 1):+.1f}%",
                      f"{steps / mi:,.0f}", f"{100 * (me / mi - 1):+.1f}%", "yes" if same else "NO"])
         print(rows[-1])
-    body = ("Control steps per second in one process (24 physics substeps each), the scripted expert with noise "
+    body = ("Command: `python benchmarks/bench_sim.py --only throughput`. "
+            "Control steps per second in one process (24 physics substeps each), the scripted expert with noise "
             f"0.3 driving {steps} steps per run, median of {repeats} alternating runs, resets excluded. "
             "*raw replay*: plain pybullet on the same scene setting the recorded joint targets and calling "
             "stepSimulation 24 times: the same motion and contacts, without IK, observation or Python "
@@ -287,7 +289,8 @@ def bench_node(quick: bool) -> None:
     rows = [["in-process env (same client loop)", f"{rate_local:,.0f}", "-", "-"],
             ["kuka_sim node, lockstep over DDS", f"{rate_node:,.0f}", f"{result['latency_median_ms']:.2f}",
              f"{result['latency_p99_ms']:.2f}"]]
-    body = (f"Kuka-Reach driven by the noisy scripted expert for {steps} control steps per run (median of "
+    body = ("Command: `python benchmarks/bench_sim.py --only node`. "
+            f"Kuka-Reach driven by the noisy scripted expert for {steps} control steps per run (median of "
             f"{repeats} alternating runs), resets through `reset_episode` after each episode (auto_reset false), "
             "as a learner would. Node: `kuka_sim` in its own process (Fast DDS, localhost); client: rclpy "
             "in this process sending a TwistStamped and waiting for its Transition. Latency: command "
