@@ -146,3 +146,18 @@ def test_a_new_section_goes_before_the_appendix(report, tmp_path, monkeypatch):
     text = path.read_text()
     assert text.index("<!-- BEGIN summary -->") < text.index("<!-- BEGIN new -->") < text.index("appendix_old")
     assert "Appendix: old" not in text.split("<!-- END summary -->")[0]
+
+
+def test_links_into_the_report_and_within_the_readme_lead_to_headings(report):
+    readme, report_text = README.read_text(), REPORT.read_text()
+
+    def anchors(text: str) -> set[str]:
+        return {report.heading_anchor(h) for h in re.findall(r"^#{1,6} (.+)$", text, re.M)}
+
+    into_report = set(re.findall(r"\(benchmarks/REPORT\.md#([\w\-]+)\)", readme))
+    within_readme = set(re.findall(r"\]\(#([\w\-]+)\)", readme))
+    within_report = set(re.findall(r"\]\(#([\w\-]+)\)", report_text))
+    assert into_report and within_readme
+    assert sorted(into_report - anchors(report_text)) == []
+    assert sorted(within_readme - anchors(readme)) == []
+    assert sorted(within_report - anchors(report_text)) == []
