@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/EpisodeSummary.msg"
   "msg/NamedScalar.msg"
   "msg/TrainingStatus.msg"
+  "msg/EpisodeGoal.msg"
   "srv/ResetEpisode.srv"
   DEPENDENCIES builtin_interfaces std_msgs
 )

@@ -13,7 +13,7 @@ def message_samples() -> dict:
     from builtin_interfaces.msg import Time
     from std_msgs.msg import Header
 
-    from dac_msgs.msg import EpisodeSummary, NamedScalar, TrainingStatus, Transition
+    from dac_msgs.msg import EpisodeGoal, EpisodeSummary, NamedScalar, TrainingStatus, Transition
 
     header = Header(stamp=Time(sec=12, nanosec=345_000_000), frame_id="world")
     return {
@@ -26,6 +26,10 @@ def message_samples() -> dict:
         "EpisodeSummary": EpisodeSummary(
             header=header, episode_id=9, task="KukaPushNext-v0", target=2, length=117,
             success=True, episode_return=1.0, evaluation=True),
+        "EpisodeGoal": EpisodeGoal(
+            header=header, episode_id=2**35 + 3, task="KukaPushNext-v0", target=1, target_colour="green",
+            next_to=2, next_to_colour="blue", seed=2**40 + 11,
+            description="push the green block next to the blue one"),
         "NamedScalar": NamedScalar(name="critic_loss", value=0.125),
         "TrainingStatus": TrainingStatus(
             header=header, env_steps=123_456, gradient_updates=98_765, eval_success_rate=0.875,

@@ -15,6 +15,10 @@ Published (reliable)
     ``transition`` (dac_msgs/Transition): one per control step.
     ``episode_summary`` (dac_msgs/EpisodeSummary): when an episode ends
     (success, time limit, or a reset after at least one step).
+    ``episode_goal`` (dac_msgs/EpisodeGoal; latched: reliable, transient local,
+    depth 1): at every reset, what the new episode asks (task, episode id,
+    target block and colour, PushNext's partner block, layout seed, a sentence
+    such as "reach the red block"), so that a late subscriber still gets it.
     ``ee_pose`` (geometry_msgs/PoseStamped): the tool point and orientation.
     ``block_poses`` (geometry_msgs/PoseArray): the blocks, index order (red, green, blue).
     ``joint_states`` (sensor_msgs/JointState): the 7 IIWA joints.
@@ -53,7 +57,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import rclpy
-from dac_msgs.msg import EpisodeSummary, Transition
+from dac_msgs.msg import EpisodeGoal, EpisodeSummary, Transition
 from dac_msgs.srv import ResetEpisode
 from geometry_msgs.msg import PoseArray, PoseStamped, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
@@ -61,16 +65,20 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Image, JointState
 
 from . import conversions
+from .episode_goal import goal_message
 from .env import KukaBlockEnv
 from .layout import BLOCK_COLOURS, TASKS
 from .scene import JOINT_NAMES
 
 MODES = ("lockstep", "realtime")
+#: The episode goal's QoS: a subscriber that joins later gets the goal of the episode in progress.
+GOAL_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 WARN_EVERY_S = 5.0
 
 
@@ -151,6 +159,7 @@ class KukaSimNode(Node):
         self.pub_transition = self.create_publisher(Transition, "transition", QoSProfile(
             depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE))
         self.pub_summary = self.create_publisher(EpisodeSummary, "episode_summary", reliable)
+        self.pub_goal = self.create_publisher(EpisodeGoal, "episode_goal", GOAL_QOS)
         self.pub_ee = self.create_publisher(PoseStamped, "ee_pose", reliable)
         self.pub_blocks = self.create_publisher(PoseArray, "block_poses", reliable)
         self.pub_joints = self.create_publisher(JointState, "joint_states", reliable)
@@ -248,8 +257,11 @@ class KukaSimNode(Node):
         _, info = self.env.reset(seed=seed, options={"target": target})
         self._steps, self._return, self._evaluation, self._episode_over = 0, 0.0, evaluation, False
         self._publish_state()
+        goal = goal_message(self._sim_time, self.params.frame_id, self._episode_id, self.env.task, self.env.goal,
+                            seed)
+        self.pub_goal.publish(goal)
         message = (f"episode {self._episode_id}: {self.env.task}, target {info['target']} "
-                   f"({BLOCK_COLOURS[info['target']]}), seed {seed}")
+                   f"({BLOCK_COLOURS[info['target']]}), seed {seed}: {goal.description}")
         if requested:
             self.get_logger().info(message)
         else:
