@@ -24,29 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from dac_ros.bag_play import add_play_command
+from dac_ros.bags.filters import add_episode_filters, keep_episode
 from dac_ros.bags import (BagError, RecordedEpisode, partial_bag_in_use, read_bag, remove_partial_bags, scan_paths,
                           verify_bag)
-
-
-def _filters(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--task", help="keep only episodes of this task, e.g. KukaReach-v0")
-    group = parser.add_mutually_exclusive_group()
-    group.add_argument("--successful", action="store_true", help="keep only successful episodes")
-    group.add_argument("--failed", action="store_true", help="keep only unsuccessful episodes")
-    parser.add_argument("--min-length", type=int, default=0, help="drop episodes shorter than this many steps")
-    parser.add_argument("--max-length", type=int, default=None, help="drop episodes longer than this many steps")
-
-
-def _keep(episode: RecordedEpisode, args: argparse.Namespace) -> bool:
-    if args.task and episode.task != args.task:
-        return False
-    if args.successful and not episode.success:
-        return False
-    if args.failed and episode.success:
-        return False
-    if episode.length < args.min_length:
-        return False
-    return args.max_length is None or episode.length <= args.max_length
 
 
 def _length_stats(lengths: list[int]) -> str:
@@ -95,7 +75,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 def _selected(args: argparse.Namespace) -> list[RecordedEpisode]:
     bags, _ = scan_paths(args.paths)
-    return [e for bag in bags for e in read_bag(bag).episodes if _keep(e, args)]
+    return [e for bag in bags for e in read_bag(bag).episodes if keep_episode(e, args)]
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -180,12 +160,12 @@ def build_parser() -> argparse.ArgumentParser:
     info.set_defaults(func=cmd_info)
     lister = sub.add_parser("list", help="one line per episode, with filters")
     lister.add_argument("paths", nargs="+")
-    _filters(lister)
+    add_episode_filters(lister)
     lister.set_defaults(func=cmd_list)
     export = sub.add_parser("export", help="write the selected episodes' arrays to a .npz file")
     export.add_argument("paths", nargs="+")
     export.add_argument("-o", "--output", required=True, help="output .npz path")
-    _filters(export)
+    add_episode_filters(export)
     export.set_defaults(func=cmd_export)
     verify = sub.add_parser("verify", help="check bags: checksums, steps, values, metadata vs content")
     verify.add_argument("paths", nargs="+", help="bags, session directories or globs")

@@ -704,7 +704,7 @@ class ProgressPrinter:
 
 def add_play_command(subparsers) -> None:
     """Register ``dac_bag play`` on ``dac_bag``'s subcommands."""
-    from dac_ros import bag_cli
+    from dac_ros.bags.filters import add_episode_filters
 
     play = subparsers.add_parser(
         "play", help="publish recorded topics as recorded (rate, topics, remaps, loop, pause, /clock)",
@@ -729,15 +729,14 @@ def add_play_command(subparsers) -> None:
     play.add_argument("--wait-timeout", default=str(DEFAULT_WAIT_TIMEOUT_S), metavar="S",
                       help="give up waiting for subscribers after S seconds (exit 1); "
                            f"default {DEFAULT_WAIT_TIMEOUT_S:g}")
-    bag_cli._filters(play)
+    add_episode_filters(play)
     play.set_defaults(func=cmd_play)
 
 
 def _episode_filter(args) -> Callable[[RecordedEpisode], bool] | None:
-    from dac_ros import bag_cli
+    from dac_ros.bags.filters import filters_active, keep_episode
 
-    active = args.task or args.successful or args.failed or args.min_length > 0 or args.max_length is not None
-    return (lambda episode: bag_cli._keep(episode, args)) if active else None
+    return (lambda episode: keep_episode(episode, args)) if filters_active(args) else None
 
 
 def plan_from_args(args) -> tuple[Plan, PlayOptions]:

@@ -70,7 +70,7 @@ class StreamConfig:
     clutch_topic: str = documented("controller_clutch", "clutch topic to publish (std_msgs/Bool)")
     frame_id: str = documented("teleop_world", "frame_id of the published poses")
     rate: float = documented(100.0, "publishing rate of the pose and the clutch (Hz); the recorder's "
-                                    "stale_timeout (0.06 s) needs at least 30 Hz", check=positive)
+                                    "stale_timeout (0.1 s) needs at least 20 Hz", check=positive)
     max_speed: float = documented(0.5, "speeds above this (m/s) are clipped in norm", check=positive)
     recorder: str = documented("demo_recorder", "name of the recorder node whose start_episode, stop_episode and "
                                                 "discard_episode services the episode keys and buttons call")
