@@ -9,6 +9,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
+    package_data={PACKAGE: ["web/*"]},  # web_teleop's page
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -28,6 +29,7 @@ setup(
             "synthetic_teleop = dac_ros.synthetic_teleop_node:main",
             "device_teleop = dac_ros.device_teleop_node:main",
             "keyboard_teleop = dac_ros.keyboard_teleop_node:main",
+            "web_teleop = dac_ros.web_teleop_node:main",
             "dac_learner = dac_ros.dac_learner_node:main",
         ],
     },
