@@ -187,3 +187,55 @@ def test_a_fixed_discriminator_learns_from_no_demonstrations():
     stats = agent.update(5)
     assert agent.td3_steps == 5 and agent.discriminator_steps == 0 and agent.expert is None
     assert abs(stats["reward"] - 0.6931) < 1e-3   # -log(1 - 0.5) on every step: a pure survival bonus
+
+
+def test_demonstrations_of_other_dimensions_are_refused_first_and_later(demos):
+    wrong = Episode(np.zeros((3, 5), np.float32), np.zeros((3, 2), np.float32), np.zeros((3, 5), np.float32),
+                    terminated=True, truncated=False)
+    with pytest.raises(ValueError, match=r"expert episode of dims \(5, 2\) for an agent of \(4, 2\)"):
+        DACAgent(4, 2, SMALL, [wrong], seed=0)
+    agent = DACAgent(4, 2, SMALL, demos, seed=0)
+    before = len(agent.expert)
+    with pytest.raises(ValueError, match=r"dims \(5, 2\)"):
+        agent.add_expert_episodes([demos[0], wrong])
+    assert len(agent.expert) == before   # nothing added
+    agent.add_expert_episodes(demos[:1])
+    assert len(agent.expert) > before
+
+
+def test_the_mlp_discriminator_was_called_gail_and_old_files_still_load(demos, tmp_path):
+    """Checkpoints and config.json files written before the rename say kind "gail"."""
+    old = variant("dac", SMALL).to_dict()
+    old["discriminator"]["kind"] = "gail"
+    assert AgentConfig.from_dict(old) == variant("dac", SMALL)
+    assert AgentConfig.from_dict(old).discriminator.kind == "mlp"
+    agent = DACAgent(4, 2, SMALL, demos, seed=2)
+    fill(agent, 40)
+    agent.update()
+    state = agent.state_dict(include_replay=True)
+    state["config"]["discriminator"]["kind"] = "gail"
+    torch.save(state, tmp_path / "old.pt")
+    restored = DACAgent.from_state_dict(torch.load(tmp_path / "old.pt", weights_only=True))
+    assert restored.config.discriminator.kind == "mlp"
+    probe = np.full(4, 0.2, np.float32)
+    np.testing.assert_array_equal(restored.act(probe, explore=False), agent.act(probe, explore=False))
+    assert restored.update(2) == agent.update(2)
+
+
+def test_the_closed_form_discriminator_step_is_autograds(demos):
+    """The hand-written gradients of the MLP discriminator's step equal those of autograd (to rounding)."""
+    agents = [DACAgent(4, 2, SMALL, demos, seed=3) for _ in range(2)]
+    for agent in agents:
+        fill(agent, 40)
+    closed, auto = (a.reward_model for a in agents)
+    auto.closed_form = False
+    assert closed.closed_form
+    policy, expert = agents[0].replay.sample(50), agents[0].expert.sample(50)
+    alpha = torch.rand(50, generator=torch.Generator().manual_seed(0))
+    a, b = closed.train_step(policy, expert, alpha), auto.train_step(policy, expert, alpha)
+    assert a.keys() == b.keys() and a["disc_gp"] > 0
+    for key in a:
+        torch.testing.assert_close(a[key], b[key])
+    for p, q in zip(closed.network.parameters(), auto.network.parameters()):
+        assert p.grad is not None and p.grad.abs().sum() > 0
+        torch.testing.assert_close(p.grad, q.grad)

@@ -68,9 +68,9 @@ def test_fixed_discriminator_outputs_one_half():
 
 
 def test_closed_form_input_gradient_matches_autograd():
-    from dac_ros.core.networks import Discriminator
+    from dac_ros.core.networks import MLPDiscriminator
 
-    d = Discriminator(4, 2, (16, 8), torch.Generator().manual_seed(0))
+    d = MLPDiscriminator(4, 2, (16, 8), torch.Generator().manual_seed(0))
     x = torch.randn(9, 6)
     logits, grad = d.logits_with_input_grad(x, n_grad=3)
     torch.testing.assert_close(logits, d(x[:, :4], x[:, 4:]))
@@ -91,11 +91,11 @@ def test_hand_written_discriminator_step_gradients_equal_autograd():
     """loss_gradients_ gives the autograd loss, penalty and parameter gradients, for any depth,
     with and without the penalty, with expert weights."""
     from dac_ros.core import losses
-    from dac_ros.core.networks import Discriminator
+    from dac_ros.core.networks import MLPDiscriminator
 
     n = 6
     for hidden in [(16, 8), (5,), (7, 6, 4)]:
-        d = Discriminator(4, 2, hidden, torch.Generator().manual_seed(1))
+        d = MLPDiscriminator(4, 2, hidden, torch.Generator().manual_seed(1))
         x = torch.randn(3 * n, 6, generator=torch.Generator().manual_seed(2))
         w = torch.tensor([1.0, 0.5, 2.0, 1.0, 0.05, 1.0])
         for lam in (10.0, 0.0):

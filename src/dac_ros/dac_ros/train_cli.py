@@ -166,7 +166,7 @@ def _train(args: argparse.Namespace, state: dict[str, Any]) -> int:
 
     from dac_ros.core.agent import DACAgent
     from dac_ros.core.bc import BCAgent
-    from dac_ros.core.config import AgentConfig, BCConfig, problems
+    from dac_ros.core.config import AgentConfig, BCConfig, problems, tuple_fields
     from dac_ros.core.training import LoopConfig, TrainingLoop, train_bc
 
     torch.set_num_threads(max(1, args.threads))
@@ -207,7 +207,7 @@ def _train(args: argparse.Namespace, state: dict[str, Any]) -> int:
 
     if algo == "bc":
         agent = BCAgent.from_state_dict(checkpoint) if checkpoint is not None else BCAgent(
-            obs_dim, act_dim, BCConfig(**_tuple_fields(settings["bc"])), demos,
+            obs_dim, act_dim, BCConfig(**tuple_fields(settings["bc"])), demos,
             subsampling=demos_cfg["subsampling"], seed=settings["seed"])
     elif checkpoint is not None:
         agent = DACAgent.from_state_dict(checkpoint)
@@ -262,10 +262,6 @@ def _train(args: argparse.Namespace, state: dict[str, Any]) -> int:
     final = f"success {last_eval['success_rate']:.2f}, return {last_eval['mean_return']:.2f}" if last_eval else ""
     print(f"dac_train: done; {final}; checkpoint {path}", file=sys.stderr)
     return 0
-
-
-def _tuple_fields(d: dict[str, Any]) -> dict[str, Any]:
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
 
 
 def _progress_bar(total: int, disabled: bool) -> Any:

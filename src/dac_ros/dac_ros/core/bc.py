@@ -7,10 +7,9 @@ import numpy as np
 import torch
 
 from dac_ros.core.absorbing import add_indicator, expert_transitions
-from dac_ros.core.agent import _adam
 from dac_ros.core.config import BCConfig
 from dac_ros.core.episodes import Episode
-from dac_ros.core.networks import Actor
+from dac_ros.core.networks import Actor, adam
 from dac_ros.core.normalization import ObservationNormalizer
 
 CHECKPOINT_FORMAT = 1
@@ -34,7 +33,7 @@ class BCAgent:
         self.obs_dim, self.act_dim, self.seed, self.subsampling = int(obs_dim), int(act_dim), seed, subsampling
         self.generator = torch.Generator().manual_seed(seed)
         self.actor = Actor(obs_dim + 1, act_dim, config.hidden, self.generator)
-        self.optimizer = _adam(list(self.actor.parameters()), config.lr)
+        self.optimizer = adam(list(self.actor.parameters()), config.lr)
         self.normalizer: ObservationNormalizer | None = None
         self.steps = 0
         self.obs = torch.zeros(0, obs_dim + 1)

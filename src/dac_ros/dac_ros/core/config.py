@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Literal
 
 RewardKind = Literal["dac", "gail", "logd", "env"]
-DiscriminatorKind = Literal["gail", "airl", "fixed"]
+DiscriminatorKind = Literal["mlp", "airl", "fixed"]
 Schedule = Literal["episode", "step"]
 
 
@@ -104,10 +104,11 @@ class TD3Config:
 
 @dataclass
 class DiscriminatorConfig:
-    """The off-policy GAIL discriminator (section 4.3) trained with a gradient penalty."""
+    """The off-policy discriminator (section 4.3) trained with a gradient penalty."""
 
-    kind: DiscriminatorKind = documented("gail", "gail: D(s, a) MLP; airl: g(s) + gamma h(s') - h(s) (Fu et al.); "
-                                         "fixed: untrained, outputs 0.5 everywhere (ablation)")
+    kind: DiscriminatorKind = documented("mlp", "mlp: D(s, a), an MLP as in GAIL (the paper's); airl: g(s) + gamma h(s') "
+                                         "- h(s) (Fu et al.); fixed: untrained, outputs 0.5 everywhere (ablation)",
+                                         check=one_of("mlp", "airl", "fixed"))
     hidden: tuple[int, ...] = documented((100, 100), "discriminator MLP hidden sizes, tanh (paper: 2x100 as in GAIL; the "
                                              "authors' code used 256-256)", check=all_positive)
     lr: float = documented(1e-3, "discriminator Adam learning rate (paper: 1e-3)", check=positive)
@@ -148,13 +149,22 @@ class AgentConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "AgentConfig":
+        """The inverse of :meth:`to_dict` (lists read back as tuples); also reads older files."""
         d = dict(d)
-        td3 = TD3Config(**_tuples(d.pop("td3", {})))
-        disc = DiscriminatorConfig(**_tuples(d.pop("discriminator", {})))
-        return cls(td3=td3, discriminator=disc, **d)
+        td3 = TD3Config(**tuple_fields(d.pop("td3", {})))
+        disc = tuple_fields(d.pop("discriminator", {}))
+        if disc.get("kind") in RENAMED_DISCRIMINATOR_KINDS:
+            disc["kind"] = RENAMED_DISCRIMINATOR_KINDS[disc["kind"]]
+        return cls(td3=td3, discriminator=DiscriminatorConfig(**disc), **d)
 
 
-def _tuples(d: dict[str, Any]) -> dict[str, Any]:
+#: Discriminator kinds under their former names, as older checkpoints and config.json files spell
+#: them: the MLP discriminator was called "gail", which also names a reward and a variant.
+RENAMED_DISCRIMINATOR_KINDS = {"gail": "mlp"}
+
+
+def tuple_fields(d: dict[str, Any]) -> dict[str, Any]:
+    """A dataclass's fields read back from JSON: lists (JSON has no tuples) become tuples."""
     return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
 
 
@@ -170,17 +180,17 @@ class BCConfig:
 
 # The paper's comparisons, by name: reward form, absorbing states, discriminator kind.
 VARIANTS: dict[str, dict[str, Any]] = {
-    "dac": dict(reward="dac", absorbing=True, disc="gail"),
-    "dac-noabs": dict(reward="dac", absorbing=False, disc="gail"),
-    "gail": dict(reward="gail", absorbing=False, disc="gail"),
-    "gail-abs": dict(reward="gail", absorbing=True, disc="gail"),
-    "logd": dict(reward="logd", absorbing=False, disc="gail"),
-    "logd-abs": dict(reward="logd", absorbing=True, disc="gail"),
+    "dac": dict(reward="dac", absorbing=True, disc="mlp"),
+    "dac-noabs": dict(reward="dac", absorbing=False, disc="mlp"),
+    "gail": dict(reward="gail", absorbing=False, disc="mlp"),
+    "gail-abs": dict(reward="gail", absorbing=True, disc="mlp"),
+    "logd": dict(reward="logd", absorbing=False, disc="mlp"),
+    "logd-abs": dict(reward="logd", absorbing=True, disc="mlp"),
     "airl": dict(reward="dac", absorbing=True, disc="airl"),
     "airl-noabs": dict(reward="dac", absorbing=False, disc="airl"),
     "fixed-gail": dict(reward="gail", absorbing=False, disc="fixed"),
     "fixed-logd": dict(reward="logd", absorbing=False, disc="fixed"),
-    "td3": dict(reward="env", absorbing=False, disc="gail"),
+    "td3": dict(reward="env", absorbing=False, disc="mlp"),
 }
 VARIANT_HELP: dict[str, str] = {
     "dac": "DAC: log D - log(1 - D) with learned absorbing states",

@@ -14,6 +14,14 @@ import torch.nn.functional as F
 from torch import nn
 
 
+def adam(params: Sequence[torch.nn.Parameter], lr: float) -> torch.optim.Adam:
+    """Adam over ``params``, with the fused kernel where this build has one (else the ``foreach`` one)."""
+    try:
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, TypeError):  # a build without the fused CPU kernel
+        return torch.optim.Adam(params, lr=lr, foreach=True)
+
+
 def _uniform_(tensor: torch.Tensor, fan_in: int, generator: torch.Generator) -> None:
     bound = 1.0 / math.sqrt(fan_in)
     with torch.no_grad():
@@ -162,10 +170,11 @@ def _accumulate(grads: dict[nn.Parameter, torch.Tensor], param: nn.Parameter, gr
     grads[param] = grad if param not in grads else grads[param] + grad
 
 
-class Discriminator(nn.Module):
-    """GAIL discriminator ``D(s, a) = sigmoid(logit)``; logit ``(B,)``, high means expert-like."""
+class MLPDiscriminator(nn.Module):
+    """GAIL's discriminator ``D(s, a) = sigmoid(logit)``, a tanh MLP; logit ``(B,)``, high means expert-like."""
 
-    uses_next_obs = False
+    #: The inputs the logit depends on (the gradient penalty is taken over them).
+    penalty_inputs = ("obs", "act")
 
     def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int], generator: torch.Generator,
                  gamma: float = 0.99):
@@ -210,8 +219,9 @@ class Discriminator(nn.Module):
         gradients, exactly as the autograd path computes it (tested); its gradient is
         stored in every parameter's ``.grad``. The GAN part is ordinary backpropagation; the
         penalty's part runs back through the chain rule of :meth:`logits_with_input_grad`
-        and joins the backward pass at each hidden layer. Measured about 12 % faster than
-        autograd on the 100-100 network (the step's matrix products dominate either way).
+        and joins the backward pass at each hidden layer. It is kept because it pays: the full
+        DAC update runs faster with it than with autograd's step (``benchmarks/REPORT.md``,
+        update speed; ``benchmarks/bench_update_speed.py`` measures both).
 
         Returns:
             ``(GAN loss, penalty, mean expert logit, mean policy logit)``, scalars.
@@ -280,7 +290,7 @@ class AIRLDiscriminator(nn.Module):
     transition without absorbing states, where the next state has no value (0).
     """
 
-    uses_next_obs = True
+    penalty_inputs = ("obs", "next_obs")
 
     def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int], generator: torch.Generator,
                  gamma: float = 0.99):
@@ -303,7 +313,7 @@ class AIRLDiscriminator(nn.Module):
 class FixedDiscriminator(nn.Module):
     """The untrained-discriminator ablation: logit 0 (``D = 0.5``) for every input."""
 
-    uses_next_obs = False
+    penalty_inputs = ()
 
     def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int], generator: torch.Generator,
                  gamma: float = 0.99):
@@ -315,5 +325,5 @@ class FixedDiscriminator(nn.Module):
 
 
 DISCRIMINATORS: dict[str, type[nn.Module]] = {
-    "gail": Discriminator, "airl": AIRLDiscriminator, "fixed": FixedDiscriminator,
+    "mlp": MLPDiscriminator, "airl": AIRLDiscriminator, "fixed": FixedDiscriminator,
 }
