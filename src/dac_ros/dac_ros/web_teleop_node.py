@@ -137,7 +137,7 @@ class WebTeleop(Node):
 
     def on_reply(self, action: str, success: bool, message: str) -> None:
         self.status.on_reply(action, success, message)
-        (self.get_logger().info if success else self.get_logger().warning)(f"{action}_episode: {message}")
+        self.log("info" if success else "warning", f"{action}_episode", f"{action}_episode: {message}", throttle=False)
         self.send_status()
 
     def send_status(self) -> None:
