@@ -5,7 +5,12 @@ TD3 step (twin critics, the delayed actor every second step, target updates), wi
 reward of the TD3 batch recomputed by the discriminator. SB3's ``TD3.train()`` does the
 TD3 step alone. Same 400-300 networks, batch 100, policy delay 2, one CPU thread,
 Kuka-Reach dimensions (42-dim observation, 3-dim action); buffers pre-filled with random
-transitions. The three are timed in turns, ``--repeats`` times, and medians reported.
+transitions. The full update runs twice, with the MLP discriminator's hand-written
+(closed-form) gradient step and with autograd's, on the same networks and batches.
+The contestants are timed in turns (the order rotating each round), ``--repeats`` times,
+and medians reported, of wall-clock time and of the thread's CPU time (on a shared
+machine the latter leaves out the time other processes hold the core); the closed-form
+step's gain is the median over rounds of the two full updates' ratio in the same round.
 Each contestant's floating-point operations per update are counted (torch's
 ``FlopCounterMode``: matrix products) and turned into a rate, next to the rate of one
 plain matrix product of the critics' and of the discriminator's middle-layer shapes and
@@ -17,6 +22,7 @@ Needs requirements/bench.txt (stable-baselines3).
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import statistics
 import sys
@@ -33,6 +39,8 @@ from report import markdown_table, write_section  # noqa: E402
 from dac_ros.core import AgentConfig, DACAgent, Episode, TD3Config, variant  # noqa: E402
 
 OBS_DIM, ACT_DIM = 42, 3
+DAC = "DAC full update (ours)"
+AUTOGRAD = "DAC full update, autograd discriminator step"
 
 
 def random_episode(rng: np.random.Generator, steps: int) -> Episode:
@@ -41,7 +49,8 @@ def random_episode(rng: np.random.Generator, steps: int) -> Episode:
                    truncated=False, rewards=rng.normal(size=steps))
 
 
-def our_agent(name: str, rng: np.random.Generator, fill: int) -> DACAgent:
+def our_agent(name: str, rng: np.random.Generator, fill: int, closed_form: bool = True) -> DACAgent:
+    """``fill`` random transitions; ``closed_form``: the MLP discriminator's hand-written step (else autograd's)."""
     demos = [random_episode(rng, 10) for _ in range(20)]
     # No actor warm-up: the actor updates every second step from the first, as SB3's does.
     config = AgentConfig(subsampling=1, td3=TD3Config(actor_warmup_updates=0))
@@ -49,6 +58,8 @@ def our_agent(name: str, rng: np.random.Generator, fill: int) -> DACAgent:
                      demos if name != "td3" else None, seed=0)
     while len(agent.replay) < fill:
         agent.add_episode(random_episode(rng, 20))
+    if agent.reward_model is not None:
+        agent.reward_model.closed_form = closed_form
     return agent
 
 
@@ -103,7 +114,8 @@ def main() -> None:
     import stable_baselines3
 
     contestants = {
-        "DAC full update (ours)": our_agent("dac", rng, args.fill),
+        DAC: our_agent("dac", np.random.default_rng(1), args.fill),
+        AUTOGRAD: our_agent("dac", np.random.default_rng(1), args.fill, closed_form=False),  # same data
         "TD3 update alone (ours)": our_agent("td3", rng, args.fill),
         "SB3 TD3.train()": sb3_model(rng, args.fill),
     }
@@ -120,20 +132,26 @@ def main() -> None:
         with FlopCounterMode(display=False) as counter:
             run(name, 20)
         flops[name] = counter.get_total_flops() / 20
-    rates: dict[str, list[float]] = {name: [] for name in contestants}
-    for _ in range(args.repeats):
-        for name in contestants:
-            start = time.perf_counter()
+    load_start = os.getloadavg()[0]
+    names = list(contestants)
+    rates: dict[str, list[float]] = {name: [] for name in names}      # per wall-clock second
+    cpu_rates: dict[str, list[float]] = {name: [] for name in names}  # per second of this thread's CPU time
+    for round_ in range(args.repeats):
+        for name in names[round_ % len(names):] + names[:round_ % len(names)]:
+            wall, cpu = time.perf_counter(), time.thread_time()
             run(name, args.updates)
-            rates[name].append(args.updates / (time.perf_counter() - start))
+            cpu_rates[name].append(args.updates / (time.thread_time() - cpu))
+            rates[name].append(args.updates / (time.perf_counter() - wall))
     medians = {name: statistics.median(r) for name, r in rates.items()}
+    cpu_medians = {name: statistics.median(r) for name, r in cpu_rates.items()}
+    load_end = os.getloadavg()[0]
     sb3 = medians["SB3 TD3.train()"]
     gflops = {name: flops[name] * m / 1e9 for name, m in medians.items()}
-    rows = [[name, f"{m:.1f}", f"{min(rates[name]):.1f}-{max(rates[name]):.1f}", f"{m / sb3:.2f}x",
-             f"{flops[name] / 1e6:.1f}", f"{gflops[name]:.0f}"] for name, m in medians.items()]
+    rows = [[name, f"{m:.1f}", f"{min(rates[name]):.1f}-{max(rates[name]):.1f}", f"{cpu_medians[name]:.1f}",
+             f"{m / sb3:.2f}x", f"{flops[name] / 1e6:.1f}", f"{gflops[name]:.0f}"] for name, m in medians.items()]
     gemm = {"100x400 @ 400x300": gemm_gflops(100, 400, 300), "300x100 @ 100x100": gemm_gflops(300, 100, 100),
             "1024x1024 @ 1024x1024": gemm_gflops(1024, 1024, 1024)}
-    dac, td3 = "DAC full update (ours)", "TD3 update alone (ours)"
+    dac, td3 = DAC, "TD3 update alone (ours)"
     # The full update if its extra (discriminator) work ran at the TD3 step's rate:
     at_td3_rate = gflops[td3] * 1e9 / flops[dac]
     extra_flops, extra_seconds = flops[dac] - flops[td3], 1 / medians[dac] - 1 / medians[td3]
@@ -143,9 +161,12 @@ def main() -> None:
             f"{torch.get_num_threads()} thread, Python {platform.python_version()}.\n\n"
             "Actor and critics 400-300 ReLU, discriminator 100-100 tanh, batch 100 (discriminator: 100 policy + "
             "100 expert + 100 interpolates), policy delay 2, no actor warm-up, observation 42, action 3. Blocks of "
-            f"{args.updates} updates, timed in turns, {args.repeats} blocks each. MFLOP/update: counted by torch's "
-            "FlopCounterMode over 20 updates (matrix products only).\n\n"
-            + markdown_table(["", "updates/s (median)", "range", "vs SB3 train()", "MFLOP/update", "GFLOP/s"], rows)
+            f"{args.updates} updates, timed in turns (the order rotating each round), {args.repeats} blocks each; "
+            "updates per second of wall-clock time and of the thread's CPU time. MFLOP/update: counted by torch's "
+            f"FlopCounterMode over 20 updates (matrix products only). Load average (1 min) at start / end: "
+            f"{load_start:.1f} / {load_end:.1f}, on a shared machine of {os.cpu_count()} cores.\n\n"
+            + markdown_table(["", "updates/s (median)", "range", "per CPU-second (median)", "vs SB3 train()",
+                              "MFLOP/update", "GFLOP/s"], rows)
             + "\n\nOne matrix product alone, same thread: "
             + ", ".join(f"{k} {v:.0f} GFLOP/s" for k, v in gemm.items())
             + f".\n\nRatio full DAC update / SB3 TD3 train(): **{medians[dac] / sb3:.2f}x** (goal: at least 1.0x). "
@@ -155,9 +176,23 @@ def main() -> None:
               f"300x100 @ 100x100 product alone its products would take {extra_flops / disc_gemm / 1e6:.2f} ms of its "
               f"{extra_seconds * 1e3:.2f} ms per update, and the rest goes to the work between them (element-wise "
               "operations, its optimiser step, sampling).")
+    # The closed-form discriminator step: the two full updates' ratio, round by round (same load).
+    by_cpu = [a / b for a, b in zip(cpu_rates[dac], cpu_rates[AUTOGRAD])]
+    by_wall = [a / b for a, b in zip(rates[dac], rates[AUTOGRAD])]
+    gain = statistics.median(by_cpu)
+    body += (f"\n\nThe discriminator step's gradients written out by hand (`MLPDiscriminator.loss_gradients_`) "
+             f"against autograd's (double backpropagation through the penalty), same networks and batches: the "
+             f"full update is **{gain - 1:+.0%}** faster with them (median over rounds of the ratio of CPU-time "
+             f"rates in the same round, {gain:.3f}x, range {min(by_cpu):.3f}-{max(by_cpu):.3f}x; of wall-clock "
+             f"rates {statistics.median(by_wall):.3f}x).")
+    headline = (f"full DAC update {medians[dac] / sb3:.2f}x SB3 TD3 train() (goal 1.0x); our TD3 update alone "
+                f"{medians[td3] / sb3:.2f}x; the closed-form discriminator step makes the full update {gain - 1:+.0%} "
+                "faster than autograd's")
     write_section("update_speed", "Update speed: full DAC update vs SB3 TD3 train()", body,
                   {"updates": args.updates, "repeats": args.repeats, "rates": rates, "medians": medians,
-                   "flops_per_update": flops, "gemm_gflops": gemm})
+                   "cpu_rates": cpu_rates, "cpu_medians": cpu_medians, "closed_form_gain_cpu": by_cpu,
+                   "closed_form_gain_wall": by_wall, "flops_per_update": flops, "gemm_gflops": gemm},
+                  headline=headline)
     print(body)
 
 
