@@ -118,7 +118,8 @@ def wait(ros_client, pane: Pane, predicate, what: str, timeout: float = 60.0) ->
 def test_keys_move_the_pose_the_clutch_key_toggles_and_q_restores_the_terminal(ros_client, pane_factory):
     stream = Stream(ros_client)
     pane = pane_factory(*LONG_TAP)
-    wait(ros_client, pane, lambda: "clutch off" in pane.screen() and stream.poses, "the status line and a pose")
+    wait(ros_client, pane, lambda: "clutch off" in pane.screen() and stream.poses and stream.clutch is not None,
+         "the status line, a pose and the clutch")
     assert "recorder not found" in pane.screen() and "no episode yet" in pane.screen()
     assert not cooked(pane.tty_modes())   # while it runs: cbreak, no echo
     assert stream.clutch is False

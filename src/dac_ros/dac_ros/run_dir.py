@@ -187,10 +187,11 @@ class Run:
     def plot(self, title: str) -> None:
         from dac_ros.plotting import plot_learning_curve
 
-        rows = self.evaluations()
-        if rows:
-            x_key = "bc_steps" if "bc_steps" in rows[0] else "env_steps"
-            plot_learning_curve(rows, self.path / "curve.png", title, x_key=x_key)
+        rows = self.rows()
+        evaluations = [r for r in rows if r.get("kind") == "eval"]
+        if evaluations:
+            x_key = "bc_steps" if "bc_steps" in evaluations[0] else "env_steps"
+            plot_learning_curve(evaluations, self.path / "curve.png", title, x_key=x_key, training=rows)
 
 
 def next_checkpoint_step(steps: int, every: int) -> int:
