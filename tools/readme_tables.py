@@ -19,7 +19,7 @@ def tables() -> dict[str, str]:
     """``{node: markdown table}`` for every node."""
     from dac_kuka_sim import kuka_sim_node
     from dac_ros import (dac_learner_node, demo_recorder_node, device_teleop_node, keyboard_teleop_node,
-                         synthetic_teleop_node)
+                         synthetic_teleop_node, web_teleop_node)
     from dac_ros.ros_params import Param, markdown_table
 
     sim = [Param(name, default, kuka_sim_node.DESCRIPTIONS[name])
@@ -29,7 +29,8 @@ def tables() -> dict[str, str]:
             "synthetic_teleop": markdown_table(synthetic_teleop_node.PARAMS),
             "dac_learner": markdown_table(dac_learner_node.PARAMS),
             "device_teleop": markdown_table(device_teleop_node.PARAMS),
-            "keyboard_teleop": markdown_table(keyboard_teleop_node.PARAMS)}
+            "keyboard_teleop": markdown_table(keyboard_teleop_node.PARAMS),
+            "web_teleop": markdown_table(web_teleop_node.PARAMS)}
 
 
 def render(text: str) -> str:

@@ -20,6 +20,7 @@ START_ARGS: dict[tuple[str, str], list[str]] = {
     ("dac_ros", "demo_recorder"): ["--ros-args", "-p", "output_dir:={tmp}"],
     ("dac_ros", "dac_train"): ["--run-dir", "{tmp}/run"],
     ("dac_ros", "dac_learner"): ["--ros-args", "-p", "scripted_demos:=2", "-p", "run_dir:={tmp}/run"],
+    ("dac_ros", "web_teleop"): ["--ros-args", "-p", "web.port:=0"],
 }
 # Programs that are no ROS node: the line they print once they are running.
 READY_LINES: dict[tuple[str, str], str] = {
