@@ -34,6 +34,27 @@ class NodeProcess:
         """Send ``sig`` and wait; kill after ``timeout`` s. Returns the exit code."""
         return node_processes.stop(self.popen, sig, timeout)
 
+    def wait_exit(self, timeout: float) -> int:
+        """Wait for the process to end on its own (asserting it does within ``timeout`` s); its exit code."""
+        deadline = time.monotonic() + timeout
+        while self.alive() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not self.alive(), f"{self.name} still running after {timeout} s:\n{self.log()[-4000:]}"
+        return self.popen.returncode
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float, procs, what: str) -> None:
+    """Wait until ``predicate()`` holds, asserting every process in ``procs`` stays alive meanwhile."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        for proc in procs:
+            assert proc.alive(), f"{proc.name} died while waiting for {what}:\n{proc.log()[-3000:]}"
+        time.sleep(0.1)
+    logs = "\n\n".join(f"--- {p.name}\n{p.log()[-3000:]}" for p in procs)
+    raise AssertionError(f"timed out waiting for {what}\n{logs}")
+
 
 def start_node(package: str, executable: str, *args: str, log_dir: Path,
                env: dict[str, str] | None = None) -> NodeProcess:

@@ -3,9 +3,7 @@ apply, bad demonstration messages, a simulator killed and restarted mid-training
 from __future__ import annotations
 
 import signal
-import time
 
-import numpy as np
 import pytest
 
 pytestmark = pytest.mark.ros
@@ -13,14 +11,6 @@ pytestmark = pytest.mark.ros
 TRAIN = ["-p", "agent.start_steps:=50", "-p", "eval_episodes:=2", "-p", "eval_every:=100000",
          "-p", "dense_eval_every:=0", "-p", "dense_eval_until:=0", "-p", "checkpoint_every:=100000",
          "-p", "updates_per_tick:=8", "-p", "agent.td3.actor_hidden:=[32]", "-p", "agent.td3.critic_hidden:=[32]"]
-
-
-def wait_exit(proc, timeout: float) -> int:
-    deadline = time.monotonic() + timeout
-    while proc.alive() and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not proc.alive(), f"{proc.name} still running after {timeout} s:\n{proc.log()[-3000:]}"
-    return proc.popen.returncode
 
 
 def error_lines(log: str) -> list[str]:
@@ -36,7 +26,7 @@ def error_lines(log: str) -> list[str]:
 ])
 def test_a_bad_parameter_ends_the_learner_with_one_line_naming_it(node_process, tmp_path, args, names):
     proc = node_process("dac_ros", "dac_learner", "--ros-args", "-p", f"run_dir:={tmp_path / 'run'}", *args)
-    assert wait_exit(proc, 120) == 1
+    assert proc.wait_exit(120) == 1
     log = proc.log()
     [line] = error_lines(log)
     assert line.startswith("dac_learner: error: ") and names in line, log

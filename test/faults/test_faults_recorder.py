@@ -4,10 +4,11 @@ bad parameters (one line), and parameter changes it cannot apply (refused)."""
 from __future__ import annotations
 
 import signal
-import time
 from pathlib import Path
 
 import pytest
+
+from ros_harness import wait_for
 
 pytestmark = pytest.mark.ros
 SIM_ARGS = ["--ros-args", "-p", "mode:=realtime", "-p", "seed:=7"]
@@ -15,18 +16,6 @@ SIM_ARGS = ["--ros-args", "-p", "mode:=realtime", "-p", "seed:=7"]
 
 def saved_bags(session: Path) -> list[Path]:
     return sorted(p for p in session.glob("episode_*") if not p.name.endswith(".partial")) if session.exists() else []
-
-
-def wait_for(predicate, timeout: float, procs, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return
-        for proc in procs:
-            assert proc.alive(), f"{proc.name} died while waiting for {what}:\n{proc.log()[-3000:]}"
-        time.sleep(0.1)
-    logs = "\n\n".join(f"--- {p.name}\n{p.log()[-3000:]}" for p in procs)
-    raise AssertionError(f"timed out waiting for {what}\n{logs}")
 
 
 def test_a_simulator_restarted_mid_episode_aborts_that_episode_and_recording_goes_on(node_process, ros_client,
@@ -78,10 +67,7 @@ def test_a_simulator_restarted_mid_episode_aborts_that_episode_and_recording_goe
 ])
 def test_a_bad_parameter_ends_the_recorder_with_one_line_naming_it(node_process, tmp_path, args, name):
     proc = node_process("dac_ros", "demo_recorder", "--ros-args", "-p", f"output_dir:={tmp_path / 'out'}", *args)
-    deadline = time.monotonic() + 120
-    while proc.alive() and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert proc.popen.returncode == 1, proc.log()
+    assert proc.wait_exit(120) == 1, proc.log()
     [line] = [line for line in proc.log().splitlines() if "error:" in line]
     assert line.startswith("demo_recorder: error: parameter ") and name in line
     assert "Traceback" not in proc.log()

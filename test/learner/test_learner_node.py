@@ -15,14 +15,6 @@ TRAIN = ["-p", "scripted_demos:=5", "-p", "agent.start_steps:=100", "-p", "eval_
          "-p", "updates_per_tick:=8"]
 
 
-def wait_exit(proc, timeout: float) -> int:
-    deadline = time.monotonic() + timeout
-    while proc.alive() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert not proc.alive(), f"{proc.name} still running after {timeout} s:\n{proc.log()[-4000:]}"
-    return proc.popen.returncode
-
-
 def test_train_then_resume_then_deploy(node_process, ros_client, tmp_path):
     import torch
     from geometry_msgs.msg import TwistStamped
@@ -47,7 +39,7 @@ def test_train_then_resume_then_deploy(node_process, ros_client, tmp_path):
     while learner.alive() and time.monotonic() < deadline:
         ros_client.spin_for(0.2)
     ros_client.spin_for(0.3)
-    assert wait_exit(learner, 1) == 0, learner.log()[-4000:]
+    assert learner.wait_exit(1) == 0, learner.log()[-4000:]
     # The last status is the final one, published (and acknowledged) before the node exits.
     assert statuses[-1].env_steps == 300 and statuses[-1].eval_env_steps == 300
     assert statuses[-1].gradient_updates > 0 and 0.0 <= statuses[-1].eval_success_rate <= 1.0
@@ -65,7 +57,7 @@ def test_train_then_resume_then_deploy(node_process, ros_client, tmp_path):
     # A restart with the same run directory resumes from the checkpoint.
     again = node_process("dac_ros", "dac_learner", "--ros-args", "-p", "sim_namespaces:=['/s0']",
                          "-p", f"run_dir:={run_dir}", "-p", "total_steps:=400", *TRAIN)
-    assert wait_exit(again, 240) == 0, again.log()[-4000:]
+    assert again.wait_exit(240) == 0, again.log()[-4000:]
     assert "resuming" in again.log()
     resumed = DACAgent.from_state_dict(torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=True))
     assert resumed.env_steps == 400

@@ -13,6 +13,8 @@ from dac_kuka_sim.layout import LAYOUT_VERSION
 
 from dac_ros.bags import find_bags, read_bag
 
+from ros_harness import wait_for
+
 pytestmark = pytest.mark.ros
 SIM_ARGS = ["--ros-args", "-p", "mode:=realtime", "-p", "seed:=7"]
 
@@ -30,18 +32,6 @@ def start_pipeline(node_process, tmp_path: Path, num_episodes: int, session: str
                             "-p", f"session:={session}", "-p", f"num_episodes:={num_episodes}",
                             "-p", "operator:=synthetic", "-p", "reset_seed:=100")
     return sim, teleop, recorder
-
-
-def wait_for(predicate, timeout: float, procs, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return
-        for proc in procs:
-            assert proc.alive(), f"{proc.name} died while waiting for {what}:\n{proc.log()}"
-        time.sleep(0.1)
-    logs = "\n\n".join(f"--- {p.name}\n{p.log()[-3000:]}" for p in procs)
-    raise AssertionError(f"timed out waiting for {what}\n{logs}")
 
 
 def complete_bags(session_dir: Path) -> list[Path]:
