@@ -78,7 +78,7 @@ def say(message: str) -> None:
 
 
 def record(procs: Processes, args: argparse.Namespace, demos_dir: Path) -> Path:
-    """Stage 1: ``args.demos`` synthetic-teleop episodes into ``demos_dir/<session>``."""
+    """Stage 1: synthetic-teleop episodes into ``demos_dir/<session>`` until ``args.demos`` are successful."""
     from dac_ros.bags import BagError, find_bags
 
     session = demos_dir / "synthetic"
@@ -88,19 +88,20 @@ def record(procs: Processes, args: argparse.Namespace, demos_dir: Path) -> Path:
                 *OPERATORS[args.operator])
     recorder = procs.start("demo_recorder", "dac_ros", "demo_recorder", f"output_dir:={demos_dir}",
                            "session:=synthetic", f"task:={args.task}", f"num_episodes:={args.demos}",
-                           "exit_when_done:=true", f"reset_seed:={args.seed}")
-    deadline = time.monotonic() + 60 + 15 * args.demos
+                           "successful_only:=true", "exit_when_done:=true", f"reset_seed:={args.seed}")
+    allowed = 60 + 30 * args.demos     # room for an unsuccessful episode now and then
+    deadline = time.monotonic() + allowed
     shown = -1
     while recorder.poll() is None:
         if time.monotonic() > deadline:
-            raise RuntimeError(f"recording did not finish in {60 + 15 * args.demos} s; see {procs.logs}")
+            raise RuntimeError(f"recording did not finish in {allowed} s; see {procs.logs}")
         procs.check_alive()
         try:
             done = len(find_bags([session]))
         except BagError:  # no episode finished yet
             done = 0
         if done != shown:
-            say(f"record: {done}/{args.demos} episodes in {session}")
+            say(f"record: {done} episodes saved in {session} (stops at {args.demos} successful)")
             shown = done
         time.sleep(1.0)
     if recorder.returncode != 0:

@@ -73,6 +73,23 @@ def test_a_whole_episode_is_saved_with_metadata_from_its_content(tmp_path):
     assert meta["ended_by"] == "terminated" and rec.completed == 1 and rec.state is State.IDLE
 
 
+@pytest.mark.parametrize("successful_only, done_after", [(False, 1), (True, 2)])
+def test_num_episodes_counts_completed_or_only_successful_episodes(tmp_path, successful_only, done_after):
+    rec, store = make(tmp_path, num_episodes=1, successful_only=successful_only)
+    episodes = [(7, False), (8, True)]                  # a time-out first, then a success
+    for n, (episode_id, success) in enumerate(episodes, start=1):
+        begin(rec, now=10.0 * n, episode_id=episode_id)
+        for k in range(2):
+            step(rec, 10.0 * n + 0.1 * k, episode_id, k, last=k == 1, truncated=not success)
+        rec.on_summary(10.0 * n + 0.3, b"summary", episode_id, success, 1, 2)
+        assert rec.done() is (n >= done_after), n
+        if rec.done():
+            assert not any(isinstance(o, RequestReset) for o in rec.tick(10.0 * n + 1, sim_available=True))
+            break
+    saved = [meta["success"] for _, _, meta in store["saved"]]
+    assert saved == [False, True][:done_after]                      # an unsuccessful episode is kept, marked
+
+
 def test_a_summary_that_disagrees_with_the_bag_does_not_set_its_metadata(tmp_path):
     rec, store = make(tmp_path)
     begin(rec)

@@ -195,7 +195,7 @@ class DemoRecorder(Node):
             elif isinstance(out, Log):
                 self.log(out.level, out.key, out.text, out.throttle)
         if self.rec.done() and self.s.exit_when_done:
-            self.get_logger().info(f"recorded {self.rec.completed} episodes into {self.rec.session_dir}")
+            self.get_logger().info(f"recorded {self.rec.completed} episodes ({self.rec.successful} successful) into {self.rec.session_dir}")
             raise SystemExit(0)
 
     def on_reset_done(self, future) -> None:

@@ -81,6 +81,8 @@ class RecorderSettings:
     task: str = documented("", "Task for the simulator's ResetEpisode (empty = the simulator's current task).")
     num_episodes: int = documented(0, "Stop recording after this many completed episodes (0 = no limit).",
                                    non_negative)
+    successful_only: bool = documented(False, "Count only successful episodes toward num_episodes (unsuccessful "
+                                              "ones are still saved, marked success: false).")
     auto_start: bool = documented(True, "Start an episode as soon as the simulator is up, and the next after each "
                                         "end.")
     exit_when_done: bool = documented(False, "Shut the node down once num_episodes episodes are recorded.")
@@ -159,6 +161,7 @@ class EpisodeRecording:
         self.state = State.IDLE
         self.index = first_index
         self.completed = 0
+        self.successful = 0
         self.aborted: Counter = Counter()
         self.rejected: Counter = Counter()   # over the whole session
         self.episode: _Episode | None = None
@@ -170,7 +173,8 @@ class EpisodeRecording:
 
     # ------------------------------------------------------------------ queries
     def done(self) -> bool:
-        return self.s.num_episodes > 0 and self.completed >= self.s.num_episodes
+        counted = self.successful if self.s.successful_only else self.completed
+        return self.s.num_episodes > 0 and counted >= self.s.num_episodes
 
     def recording(self) -> bool:
         """Teleop messages go into the bag (an episode is open and its last step not yet in)."""
@@ -380,6 +384,7 @@ class EpisodeRecording:
         self.episode, self.state = None, State.IDLE
         self.index += 1
         self.completed += 1
+        self.successful += metadata["success"]
         outputs: list[Output] = [Log("info", "saved", f"saved {Path(path).name}: {ep.steps} steps, "
                                                       f"success={metadata['success']}")]
         if summary is not None and not agrees:
