@@ -108,7 +108,8 @@ def render(args: argparse.Namespace, results: dict[str, list[dict[str, Any]]], c
                               "logit spread E-P (last 20 episodes)", "r(s_a)", "mean Q", "wall s/run"], rows)
             + (f"\n\n{note}" if note else "") + f"\n\n![success curves](plots/{plot.name})")
     raw = {"args": vars(args), "results": results}
-    write_section(slug, f"DAC and variants on {args.task}", body, raw)
+    # The variants are in the title: two runs of different variants on one task are two sections.
+    write_section(slug, f"{', '.join(results)} on {args.task}" + (f" ({args.name})" if args.name else ""), body, raw)
     return body
 
 

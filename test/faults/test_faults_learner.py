@@ -64,6 +64,7 @@ def test_parameters_are_read_only_and_bad_demonstrations_never_kill_the_learner(
 
     def demo_step(step, action, last=False, episode_id=5):
         msg = Transition(episode_id=episode_id, step=step, task="KukaReach-v0", terminated=last)
+        msg.header.frame_id = "world"
         msg.observation = [0.1] * 42
         msg.next_observation = [0.2] * 42
         msg.action = action

@@ -73,14 +73,31 @@ def test_a_bad_parameter_ends_the_recorder_with_one_line_naming_it(node_process,
     assert "Traceback" not in proc.log()
 
 
-def test_recorder_parameters_are_read_only(node_process, ros_client, tmp_path):
+def test_recorder_parameters_are_read_only_and_undecodable_bytes_on_its_topics_do_not_kill_it(
+        node_process, ros_client, tmp_path):
+    from geometry_msgs.msg import PoseStamped
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
+    from rclpy.qos import QoSProfile, QoSReliabilityPolicy
+    from std_msgs.msg import Bool
 
-    node_process("dac_ros", "demo_recorder", "--ros-args", "-p", f"output_dir:={tmp_path}")
+    from dac_msgs.msg import EpisodeSummary, Transition
+
+    recorder = node_process("dac_ros", "demo_recorder", "--ros-args", "-p", f"output_dir:={tmp_path}")
     client = ros_client.node.create_client(SetParameters, "/demo_recorder/set_parameters")
     assert ros_client.wait_for_service(client, 120)
     value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=5.0)
     [result] = ros_client.call(client, SetParameters.Request(parameters=[Parameter(name="stale_timeout",
                                                                                    value=value)]), timeout=30).results
     assert not result.successful and "read-only" in result.reason
+
+    bare_cdr_header = b"\x00\x01\x00\x00"      # no message of any of these types
+    reliable = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+    for topic, msg_type in (("/controller_pose", PoseStamped), ("/controller_clutch", Bool),
+                            ("/transition", Transition), ("/episode_summary", EpisodeSummary)):
+        pub = ros_client.node.create_publisher(msg_type, topic, reliable)
+        assert ros_client.spin_until(lambda: pub.get_subscription_count() > 0, timeout=60), topic
+        for _ in range(3):
+            pub.publish(bare_cdr_header)
+        wait_for(lambda: f"on {topic} that does not decode" in recorder.log(), 60, [recorder], topic)
+    assert recorder.alive() and ros_client.wait_for_service(client, 30)

@@ -45,14 +45,20 @@ def test_online_training_over_ros_beats_the_random_policy(node_process, tmp_path
     assert evals[-1]["success_rate"] >= 0.5, [(r["env_steps"], r["success_rate"]) for r in evals]
 
 
-@pytest.mark.parametrize("case, reason", [("short_observation", "shape"), ("nan_action", "non_finite"),
-                                          ("unknown_episode", "episode_id")])
-def test_bad_transitions_are_rejected_by_the_node_and_never_stored(node_process, ros_client, tmp_path, case, reason):
-    """Bad messages flooding the transition topic of a running learner: warned about, never stored,
-    and training goes on to its budget. (Each rejection reason on its own: test_learner_online.)"""
+#: One bad message per check of the learner's door (each breaks one thing only, so that it reaches its own
+#: check: values are checked before ids), and the reason it is counted under.
+BAD_CASES = {"short_observation": "shape", "nan_action": "non_finite", "unknown_episode": "episode_id",
+             "foreign_frame": "frame", "absurd_observation": "out_of_bounds"}
+
+
+def test_bad_transitions_are_rejected_by_the_node_and_never_stored(node_process, ros_client, tmp_path):
+    """Bad messages flooding the transition topic of a running learner: warned about, counted by reason,
+    never stored, and training goes on to its budget. (Each rejection reason on its own: test_learner_online
+    and test_faults_step_check.)"""
     import torch
     from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 
+    from dac_kuka_sim.layout import observation_layout
     from dac_msgs.msg import TrainingStatus, Transition
 
     run_dir = tmp_path / "run"
@@ -66,33 +72,43 @@ def test_bad_transitions_are_rejected_by_the_node_and_never_stored(node_process,
                            "-p", "checkpoint_every:=400")
     pub = ros_client.node.create_publisher(Transition, "/s0/transition",
                                            QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE))
-    marker = 7.0  # no simulator observation has every entry at 7 (positions are metres, rotations in [-1, 1])
-    bad = Transition()
-    # Each case breaks one thing only, so it reaches its own check (values are checked before ids).
-    bad.episode_id, bad.step = 10**9 if case == "unknown_episode" else 0, 0
-    size = 41 if case == "short_observation" else 42
-    bad.observation = [marker] * size
-    bad.next_observation = [marker] * size
-    bad.action = [float("nan"), 0.0, 0.0] if case == "nan_action" else [0.1, 0.0, 0.0]
+    # Inside the layout's bounds, yet no simulator observation: every one-hot entry is 1.
+    marker = observation_layout("KukaReach-v0").bounds()[1]
+
+    def bad(case: str) -> Transition:
+        msg = Transition(episode_id=10**9 if case == "unknown_episode" else 0, step=0)
+        msg.header.frame_id = "flood_frame" if case == "foreign_frame" else "world"
+        obs = marker[:41] if case == "short_observation" else marker
+        msg.observation = obs.tolist()
+        msg.next_observation = (obs * 1e6 if case == "absurd_observation" else obs).tolist()
+        msg.action = [float("nan"), 0.0, 0.0] if case == "nan_action" else [0.1, 0.0, 0.0]
+        return msg
+    messages = [bad(case) for case in BAD_CASES]
+
+    def publish_all():
+        for msg in messages:
+            pub.publish(msg)
+        ros_client.spin_for(0.05)
     assert ros_client.spin_until(lambda: pub.get_subscription_count() > 0, timeout=60), learner.log()[-3000:]
     for _ in range(20):
-        pub.publish(bad)
-        ros_client.spin_for(0.05)
+        publish_all()
     node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", "__ns:=/s0")
     deadline = time.monotonic() + 300
     while learner.alive() and time.monotonic() < deadline:
-        pub.publish(bad)
-        ros_client.spin_for(0.05)
+        publish_all()
     assert _wait_exit(learner, 1) == 0, learner.log()[-4000:]
     assert "rejected a transition" in learner.log()
     ros_client.spin_for(0.5)
     rejected = {s.name: s.value for s in statuses[-1].statistics if s.name.startswith("rejected_")}
-    assert rejected.get(f"rejected_{reason}", 0) > 0 and set(rejected) <= {f"rejected_{reason}", "rejected_unexpected"}, \
+    expected = {f"rejected_{reason}" for reason in BAD_CASES.values()}
+    assert all(rejected.get(name, 0) > 0 for name in expected) and set(rejected) <= expected | {"rejected_unexpected"}, \
         rejected
     agent_state = torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=True)
     rows = agent_state["replay"]["data"].numpy()
     assert np.isfinite(rows).all()
-    assert not np.any(np.all(rows[:, :size] == marker, axis=1)), "a bad transition reached the replay buffer"
+    dim = marker.size
+    assert not np.any(np.all(rows[:, :41] == marker[:41], axis=1)), "a bad transition reached the replay buffer"
+    assert not np.any(np.abs(rows[:, dim + 3:2 * dim + 3]) > 1e5), "an absurd observation reached the replay buffer"
     assert agent_state["counters"]["env_steps"] == 400
 
 

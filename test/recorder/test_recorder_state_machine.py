@@ -90,15 +90,33 @@ def test_num_episodes_counts_completed_or_only_successful_episodes(tmp_path, suc
     assert saved == [False, True][:done_after]                      # an unsuccessful episode is kept, marked
 
 
-def test_a_summary_that_disagrees_with_the_bag_does_not_set_its_metadata(tmp_path):
+@pytest.mark.parametrize("wrong", [{"length": 22}, {"target": 0}, {"episode_return": float("nan")}])
+def test_a_summary_that_does_not_describe_the_recorded_episode_is_refused_and_never_written(tmp_path, wrong):
+    rec, store = make(tmp_path)
+    begin(rec)                                           # episode 7, target 1
+    for k in range(3):
+        step(rec, 0.1 * k, 7, k, last=k == 2, truncated=True)
+    summary = {"success": True, "target": 1, "length": 3, "episode_return": -1.0}
+    outputs = rec.on_summary(0.3, b"wrong summary", 7, **{**summary, **wrong})
+    assert rejected(outputs) == ["reject-summary"] and rec.state is State.ENDING and store["saved"] == []
+    rec.on_summary(0.4, b"summary", 7, **summary)        # the simulator's own: it closes the bag
+    [(_, messages, meta)] = store["saved"]
+    assert [m for _, m in messages][-1] == b"summary" and b"wrong summary" not in [m for _, m in messages]
+    assert meta["length"] == 3 and meta["target"] == 1 and meta["success"] is True
+    assert meta["rejected_transitions_summary"] == 1
+
+
+def test_without_a_summary_that_agrees_the_bag_closes_after_the_wait_with_metadata_from_its_steps(tmp_path):
     rec, store = make(tmp_path)
     begin(rec)
     for k in range(3):
         step(rec, 0.1 * k, 7, k, last=k == 2, truncated=True)
-    outputs = rec.on_summary(0.4, b"summary", 7, True, 0, 22)
-    [(_, _, meta)] = store["saved"]
+    rec.on_summary(0.3, b"summary", 7, True, 1, 22)     # refused
+    outputs = rec.tick(0.3 + 1.5, sim_available=True)    # SUMMARY_WAIT_S passed
+    assert any(isinstance(o, Log) and o.key == "no-summary" for o in outputs)
+    [(_, messages, meta)] = store["saved"]
+    assert b"summary" not in [m for _, m in messages]
     assert meta["length"] == 3 and meta["success"] is False and meta["target"] == 1
-    assert any("the metadata follows the bag" in o.text for o in outputs)
 
 
 def rejected(outputs):

@@ -40,7 +40,7 @@ def _messages(episode: dict, episode_id: int, task: str, t0: int, max_step: floa
                          reward=float(episode["rewards"][step]),
                          terminated=bool(last and episode["terminated"]),
                          truncated=bool(last and not episode["terminated"]))
-        msg.header.stamp = stamp
+        msg.header.stamp, msg.header.frame_id = stamp, "world"   # kuka_sim's frame
         out.append((t, "transition", msg, step))
     summary = EpisodeSummary(episode_id=episode_id, task=task, target=int(episode["target"]), length=length,
                              success=bool(episode["success"]), episode_return=float(np.sum(episode["rewards"])),

@@ -53,7 +53,7 @@ from dac_ros.liveness import LivenessConfig, PeerGone
 from dac_ros.node_runner import KeyedThrottle, run_node
 from dac_ros.ros_params import ParameterError, dataclass_from_params, dataclass_params, declare_all
 from dac_ros.tasks import train_seed
-from dac_ros.transitions import EpisodeAssembler
+from dac_ros.transitions import EpisodeAssembler, StepCheck, TransitionRules
 
 #: The agent's settings (``dac_ros.core.config.AgentConfig``) as ``agent.<field>``, ``agent.td3.<field>`` and
 #: ``agent.discriminator.<field>``, with subsampling 1 (the paper's Kuka setting); the reward form, absorbing
@@ -61,7 +61,7 @@ from dac_ros.transitions import EpisodeAssembler
 AGENT_DEFAULTS = AgentConfig(subsampling=1)
 LOOP_DEFAULTS = LoopConfig()
 PARAMS = (dataclass_params("", LearnerSettings()) + dataclass_params("", LOOP_DEFAULTS, skip=("train_seed",))
-          + dataclass_params("", LivenessConfig())
+          + dataclass_params("", LivenessConfig()) + dataclass_params("", TransitionRules())
           + dataclass_params("agent", AGENT_DEFAULTS, skip=("reward", "absorbing", "discriminator.kind")))
 
 RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
@@ -94,6 +94,8 @@ class DacLearner(Node):
         if bad:
             raise ParameterError(f"parameter {bad[0]}")
         self.obs_dim, self.act_dim = observation_layout(self.s.task).dim, 3
+        rules = dataclass_from_params(TransitionRules(), "", values)
+        self.check = StepCheck.for_task(self.s.task, self.obs_dim, self.act_dim, rules.frame_id)
         self.sims = [ns.rstrip("/") for ns in self.s.sim_namespaces]
         self.pubs, self.reset_clients = {}, {}
         for ns in self.sims:
@@ -106,7 +108,7 @@ class DacLearner(Node):
         self.paused = False
         self.log = KeyedThrottle(self.get_logger(), WARN_EVERY_S)
         self.create_service(SetBool, "~/pause", self.srv_pause)
-        self.live = EpisodeAssembler(self.obs_dim, self.act_dim)
+        self.live = EpisodeAssembler(self.check)
         self.waiting_demos: list = []       # live demonstrations held until live_demos have arrived
         self.last_stats: dict[str, float] = {}
         self.last_obs_time = {ns: time.monotonic() for ns in self.sims}
@@ -147,7 +149,7 @@ class DacLearner(Node):
         run.write_settings(settings)
         learner = OnlineLearner(agent, self.sims, self.obs_dim, self.act_dim,
                                 OnlineConfig(loop=self.loop, max_update_lag=self.s.max_update_lag,
-                                             liveness=self.liveness))
+                                             liveness=self.liveness), check=self.check)
         learner.restore_evaluations(run.evaluations())
         self.next_checkpoint = next_checkpoint_step(agent.env_steps, self.s.checkpoint_every)
         return agent, run, learner
@@ -215,14 +217,16 @@ class DacLearner(Node):
                                             np.asarray(response.observation if response else [], np.float32)))
 
     def on_transition(self, sim: str, msg) -> None:
-        if self.learner is None:
-            self.last_obs_time[sim] = time.monotonic()
-            self.deploy_step(sim, np.asarray(msg.next_observation, np.float32))
-            return
         try:
+            if self.learner is None:
+                _, _, next_obs = self.check(msg.header.frame_id, msg.observation, msg.action, msg.next_observation,
+                                            float(msg.reward))
+                self.last_obs_time[sim] = time.monotonic()
+                self.deploy_step(sim, next_obs)
+                return
             self.dispatch(self.learner.on_transition(
                 sim, int(msg.episode_id), int(msg.step), msg.observation, msg.action, msg.next_observation,
-                bool(msg.terminated), bool(msg.truncated), float(msg.reward)))
+                bool(msg.terminated), bool(msg.truncated), float(msg.reward), frame=msg.header.frame_id))
         except Rejected as error:
             self.get_logger().warning(f"rejected a transition: {error}", throttle_duration_sec=WARN_EVERY_S)
 
@@ -316,7 +320,7 @@ class DacLearner(Node):
         try:
             episode = self.live.add(int(msg.episode_id), int(msg.step), msg.observation, msg.action,
                                     msg.next_observation, bool(msg.terminated), bool(msg.truncated),
-                                    float(msg.reward))
+                                    float(msg.reward), frame=msg.header.frame_id)
         except Rejected as error:
             self.get_logger().warning(f"rejected a demonstration step: {error}", throttle_duration_sec=WARN_EVERY_S)
             return

@@ -45,9 +45,10 @@ from dac_ros.node_runner import KeyedThrottle, run_node
 from dac_ros.recording import EpisodeRecording, Log, RecorderSettings, RequestReset
 from dac_ros.ros_params import dataclass_from_params, dataclass_params, declare_all
 from dac_ros.teleop import TeleopConfig, TeleopMapper, TickStatus
+from dac_ros.transitions import TransitionRules
 
 PARAMS = (dataclass_params("", RecorderSettings()) + dataclass_params("", TeleopConfig())
-          + dataclass_params("", LivenessConfig()))
+          + dataclass_params("", LivenessConfig()) + dataclass_params("", TransitionRules()))
 
 RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
 CLUTCH_QOS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
@@ -93,7 +94,8 @@ class DemoRecorder(Node):
             session_dir, s, dataclass_from_params(LivenessConfig(), "", values),
             open_writer=lambda path: EpisodeBagWriter(path, storage=s.storage), topics=self.topics,
             pose_rejections=lambda: {r.name.lower(): n for r, n in self.mapper.rejected.items()},
-            layout_version=LAYOUT_VERSION, first_index=next_episode_index(session_dir), offered_qos=self.offered_qos)
+            layout_version=LAYOUT_VERSION, first_index=next_episode_index(session_dir), offered_qos=self.offered_qos,
+            rules=dataclass_from_params(TransitionRules(), "", values))
         self.cmd_pub = self.create_publisher(TwistStamped, "delta_twist_cmds", RELIABLE)
         # Best effort matches both reliable and best-effort device publishers; the depth
         # absorbs bursts of a 120 Hz stream while a bag write or a reset is under way.
@@ -122,20 +124,32 @@ class DemoRecorder(Node):
 
     # ------------------------------------------------------------------ teleop input
 
+    def decode(self, data: bytes, type_name: str, topic_key: str):
+        """The message in ``data``, or None for bytes that are none of ``type_name`` (counted, logged)."""
+        try:
+            return deserialize_message(data, self._types[type_name])
+        except Exception as error:  # rclpy's RMWError: the bytes are no CDR of this type
+            self.carry_out(self.rec.on_undecodable(topic_key, str(error).splitlines()[0]))
+            return None
+
     def on_pose(self, data: bytes) -> None:
-        msg = deserialize_message(data, self._types["PoseStamped"])
+        msg = self.decode(data, "PoseStamped", "pose")
+        if msg is None:
+            return
         now = time.monotonic()
         stamp = stamp_seconds(msg.header.stamp) or time.time()  # an unstamped device: use arrival time
         p, q = msg.pose.position, msg.pose.orientation
         reason = self.mapper.add_pose(stamp, np.array([p.x, p.y, p.z]), np.array([q.x, q.y, q.z, q.w]),
-                                      received_at=now)
+                                      received_at=now, frame=msg.header.frame_id)
         if reason is not None:
             self.get_logger().warning(f"rejected a controller pose: {reason.value}", throttle_duration_sec=1.0)
             return
         self.rec.record(self.topics["pose"], "geometry_msgs/msg/PoseStamped", data)
 
     def on_clutch(self, data: bytes) -> None:
-        msg = deserialize_message(data, self._types["Bool"])
+        msg = self.decode(data, "Bool", "clutch")
+        if msg is None:
+            return
         self.mapper.set_clutch(bool(msg.data))
         self.rec.record(self.topics["clutch"], "std_msgs/msg/Bool", data)
 
@@ -164,15 +178,19 @@ class DemoRecorder(Node):
     # ------------------------------------------------------------------ simulator output
 
     def on_transition(self, data: bytes) -> None:
-        m = deserialize_message(data, self._types["Transition"])
+        m = self.decode(data, "Transition", "transition")
+        if m is None:
+            return
         self.carry_out(self.rec.on_transition(time.monotonic(), data, int(m.episode_id), int(m.step), m.observation,
                                               m.action, m.next_observation, bool(m.terminated), bool(m.truncated),
-                                              float(m.reward)))
+                                              float(m.reward), frame=m.header.frame_id))
 
     def on_summary(self, data: bytes) -> None:
-        m = deserialize_message(data, self._types["EpisodeSummary"])
+        m = self.decode(data, "EpisodeSummary", "summary")
+        if m is None:
+            return
         self.carry_out(self.rec.on_summary(time.monotonic(), data, int(m.episode_id), bool(m.success),
-                                           int(m.target), int(m.length)))
+                                           int(m.target), int(m.length), float(m.episode_return)))
 
     def on_housekeeping(self) -> None:
         try:
@@ -195,7 +213,8 @@ class DemoRecorder(Node):
             elif isinstance(out, Log):
                 self.log(out.level, out.key, out.text, out.throttle)
         if self.rec.done() and self.s.exit_when_done:
-            self.get_logger().info(f"recorded {self.rec.completed} episodes ({self.rec.successful} successful) into {self.rec.session_dir}")
+            self.get_logger().info(f"recorded {self.rec.completed} episodes ({self.rec.successful} successful) "
+                                   f"into {self.rec.session_dir}")
             raise SystemExit(0)
 
     def on_reset_done(self, future) -> None:

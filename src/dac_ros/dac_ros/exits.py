@@ -48,6 +48,7 @@ class StopRequest:
     def __init__(self, interrupt: type[BaseException] | None = None) -> None:
         self.signal: str | None = None
         self.interrupt = interrupt
+        self._previous: dict = {}
 
     def __call__(self, signum: int, frame) -> None:  # noqa: ANN001 - signal handler signature
         if self.signal is not None:
@@ -57,6 +58,11 @@ class StopRequest:
             raise self.interrupt(self.signal)
 
     def install(self) -> "StopRequest":
-        signal.signal(signal.SIGINT, self)
-        signal.signal(signal.SIGTERM, self)
+        self._previous = {sig: signal.signal(sig, self) for sig in (signal.SIGINT, signal.SIGTERM)}
         return self
+
+    def uninstall(self) -> None:
+        """Put back the handlers :meth:`install` replaced (a caller that runs on, such as a test)."""
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous = {}

@@ -42,7 +42,7 @@ import numpy as np
 from dac_ros.core.config import VARIANTS, documented, non_empty, non_negative, one_of, positive
 from dac_ros.core.training import LoopConfig, next_eval_step
 from dac_ros.liveness import LivenessConfig, PeerGone
-from dac_ros.transitions import Rejected, as_vector, checked_step
+from dac_ros.transitions import Rejected, StepCheck, as_vector
 
 
 @dataclass(frozen=True)
@@ -120,11 +120,16 @@ class RejectedTransition(Rejected):
 class OnlineLearner:
     """Drives simulators for one agent (see the module docstring)."""
 
-    def __init__(self, agent: Any, sims: list[str], obs_dim: int, act_dim: int, config: OnlineConfig):
+    def __init__(self, agent: Any, sims: list[str], obs_dim: int, act_dim: int, config: OnlineConfig,
+                 check: StepCheck | None = None):
         if not sims or len(set(sims)) != len(sims):
             raise ValueError(f"need distinct simulator names, got {sims}")
         self.agent, self.cfg = agent, config
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
+        self.check = check or StepCheck(self.obs_dim, self.act_dim)
+        if (self.check.obs_dim, self.check.act_dim) != (self.obs_dim, self.act_dim):
+            raise ValueError(f"the step check is for {self.check.obs_dim}/{self.check.act_dim} entries, the learner "
+                             f"for {self.obs_dim}/{self.act_dim}")
         self.sims = {name: _Sim(name) for name in sims}
         self.training_episodes_started = agent.episodes
         # A fresh agent is evaluated before training, as in-process.
@@ -239,6 +244,7 @@ class OnlineLearner:
             return self._reset(sim, sim.seed, sim.evaluation)  # ask again; the node logs why it failed
         try:
             obs = as_vector(observation, self.obs_dim, "initial observation")
+            self.check.check_observation(obs, "initial observation")
         except Rejected as error:
             self.rejected[error.reason] += 1
             return [Warning("reset", f"{sim_name or '/'}: reset answer refused ({error}); asking again")] + \
@@ -258,16 +264,15 @@ class OnlineLearner:
         return [warning] + self._next_episode(sim)
 
     def on_transition(self, sim_name: str, episode_id: int, step: int, observation: Any, action: Any,
-                      next_observation: Any, terminated: bool, truncated: bool, reward: float) -> list[Output]:
-        """One simulator step. Raises RejectedTransition for anything that must not be learned from;
-        returns the recovery (abort and reset) when the step shows the episode cannot go on."""
+                      next_observation: Any, terminated: bool, truncated: bool, reward: float,
+                      frame: str | None = None) -> list[Output]:
+        """One simulator step (``frame``: its header frame). Raises RejectedTransition for anything that
+        must not be learned from; returns the outputs it leads to (the next command, a reset)."""
         sim = self.sims.get(sim_name)
         if sim is None:
             raise self._reject("unknown_sim", f"transition from unknown simulator {sim_name!r}")
         try:
-            obs, act, next_obs = checked_step(observation, action, next_observation, self.obs_dim, self.act_dim)
-            if not np.isfinite(reward):
-                raise Rejected("non_finite", "reward is NaN or inf")
+            obs, act, next_obs = self.check(frame, observation, action, next_observation, reward)
         except Rejected as error:
             raise self._reject(error.reason, f"{sim_name or '/'}: {error}") from None
         sim.heard_at = self.now

@@ -11,21 +11,22 @@ One episode, one bag::
                        ^  (asked again after reply_timeout)  |           (or after 1 s without)
                        +---------------- aborted <-----------+
 
-A step enters the bag only if it belongs to the episode the reset answered with, comes
-in order (0, 1, 2, ...) and has finite values of the right sizes; rejected steps are
-counted. A step enters the bag only if it continues the episode exactly: the reset's
-episode id, the next step number, starting from the last step's observation; nothing
-else is written, and no single message can end an episode (a flood of bad messages
-cannot). The episode is *aborted* (its bag deleted, never saved as complete) when it
+A step enters the bag only if it passes the transition check (``dac_ros.transitions.StepCheck``:
+the simulator's frame, the right sizes, finite values, the action in [-1, 1], observations
+within the layout's bounds) and continues the episode exactly: the reset's episode id,
+the next step number, starting from the last step's observation. Nothing else is
+written, rejected messages are counted, and no single message can end an episode (a
+flood of bad messages cannot). The episode is *aborted* (its bag deleted, never saved as complete) when it
 cannot be whole: no good step came for ``step_timeout x (step_retries + 1)`` seconds
 (a step was lost, the simulator restarted or died), the simulator's reset service
 vanished, or the simulator ended the episode without sending its last step. A
 saved bag's metadata is derived from what was written: its length is the number of
-transitions in it, its success the last step's (or the simulator's summary, when that
-agrees on the length).
+transitions in it, its success the simulator's summary's (taken only when it describes the
+episode as recorded: its id, target, length and a finite return), else the last step's.
 """
 from __future__ import annotations
 
+import math
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -38,7 +39,7 @@ import numpy as np
 
 from dac_ros.core.config import documented, non_negative, one_of, positive
 from dac_ros.liveness import LivenessConfig, PeerGone
-from dac_ros.transitions import Rejected, checked_step
+from dac_ros.transitions import Rejected, StepCheck, TransitionRules
 
 TRANSITION_TYPE = "dac_msgs/msg/Transition"
 SUMMARY_TYPE = "dac_msgs/msg/EpisodeSummary"
@@ -121,7 +122,7 @@ class _Episode:
     index: int
     episode_id: int
     target: int
-    obs_dim: int
+    check: StepCheck            # what each of its steps must satisfy
     last_obs: np.ndarray        # where the next step must start (the reset's observation, then each step's end)
     writer: Any
     started_wall: float
@@ -131,6 +132,7 @@ class _Episode:
     ending: dict[str, Any] | None = None
     got_first_step: bool = False
     rejected: Counter = field(default_factory=Counter)
+    undecodable: Counter = field(default_factory=Counter)
     topics_seen: set[str] = field(default_factory=set)
 
 
@@ -148,13 +150,15 @@ class EpisodeRecording:
         layout_version: the observation layout version recorded in the metadata.
         offered_qos: ``topic -> QoS`` its publisher offers (stored in the bag's metadata as rosbag2
             does), or ``None`` when unknown.
+        rules: what transitions must satisfy beyond their sizes and values (their frame).
     """
 
     def __init__(self, session_dir: Path, settings: RecorderSettings, liveness: LivenessConfig,
                  open_writer: Callable[[Path], Any], topics: dict[str, str],
                  pose_rejections: Callable[[], dict[str, int]] = dict, layout_version: int = 0,
-                 first_index: int = 0, offered_qos: Callable[[str], Any] = lambda topic: None):
-        self.session_dir, self.s, self.live = Path(session_dir), settings, liveness
+                 first_index: int = 0, offered_qos: Callable[[str], Any] = lambda topic: None,
+                 rules: TransitionRules = TransitionRules()):
+        self.session_dir, self.s, self.live, self.rules = Path(session_dir), settings, liveness, rules
         self.open_writer, self.topics = open_writer, topics
         self.pose_rejections, self.layout_version = pose_rejections, layout_version
         self.offered_qos = offered_qos
@@ -164,6 +168,7 @@ class EpisodeRecording:
         self.successful = 0
         self.aborted: Counter = Counter()
         self.rejected: Counter = Counter()   # over the whole session
+        self.undecodable: Counter = Counter()   # messages whose bytes did not decode, by topic key
         self.episode: _Episode | None = None
         self.held: list[tuple] = []
         self.reset_sent_at = 0.0
@@ -204,9 +209,14 @@ class EpisodeRecording:
         obs = np.asarray(observation, dtype=np.float32).reshape(-1)
         if obs.size == 0 or not np.all(np.isfinite(obs)):
             return [Log("error", "reset", "reset_episode answered with an empty or non-finite observation")]
+        check = StepCheck.for_task(self.s.task, obs.size, ACT_DIM, self.rules.frame_id)
+        try:
+            check.check_observation(obs, "reset_episode's observation")
+        except Rejected as error:
+            return [Log("error", "reset", str(error))]
         name = f"episode_{self.index:06d}"
         writer = self.open_writer(self.session_dir / name)
-        self.episode = _Episode(self.index, int(episode_id), int(target), obs.size, obs, writer, time.time(), now,
+        self.episode = _Episode(self.index, int(episode_id), int(target), check, obs, writer, time.time(), now,
                                 last_step_at=now)
         self._poses_at_start = dict(self.pose_rejections())
         self.state = State.RECORDING
@@ -217,21 +227,20 @@ class EpisodeRecording:
         return outputs
 
     def on_transition(self, now: float, data: bytes, episode_id: int, step: int, observation: Any, action: Any,
-                      next_observation: Any, terminated: bool, truncated: bool, reward: float) -> list[Output]:
+                      next_observation: Any, terminated: bool, truncated: bool, reward: float,
+                      frame: str | None = "world") -> list[Output]:
         if self.state is State.RESETTING:
             # The new episode's first steps can overtake the reset's answer: hold them.
             if len(self.held) < MAX_HELD:
                 self.held.append((now, data, episode_id, step, observation, action, next_observation, terminated,
-                                  truncated, reward))
+                                  truncated, reward, frame))
             return []
         ep = self.episode
         if self.state is not State.RECORDING or ep is None:
             self.last_id_seen = max(int(episode_id), self.last_id_seen or 0)
             return []
         try:
-            obs, _, next_obs = checked_step(observation, action, next_observation, ep.obs_dim, ACT_DIM)
-            if not np.isfinite(reward):
-                raise Rejected("non_finite", "reward is NaN or inf")
+            obs, _, next_obs = ep.check(frame, observation, action, next_observation, reward)
         except Rejected as error:
             return self._reject(error.reason, f"rejected a transition: {error}")
         # Nothing that arrives aborts an episode by itself (a flood of bad messages must not end one): a
@@ -258,19 +267,26 @@ class EpisodeRecording:
         return []
 
     def on_summary(self, now: float, data: bytes, episode_id: int, success: bool, target: int,
-                   length: int) -> list[Output]:
+                   length: int, episode_return: float = 0.0) -> list[Output]:
+        """The simulator's EpisodeSummary. Only one that describes the episode as recorded is taken
+        (its id, its target, as many steps as the bag holds, a finite return): in ENDING it closes
+        the bag; while still RECORDING it means the simulator ended the episode without a last step
+        (reset by someone else), which aborts it. Any other is refused and counted."""
         ep = self.episode
         if ep is None or episode_id != ep.episode_id or self.state not in (State.RECORDING, State.ENDING):
             return []
+        wrong = [f"{what} {got}, the episode's {want}" for what, got, want in (
+            ("length", length, ep.steps), ("target", target, ep.target)) if got != want]
+        if not math.isfinite(episode_return):
+            wrong.append(f"return {episode_return}")
+        if wrong:
+            return self._reject("summary", f"rejected a summary of episode {episode_id}: {', '.join(wrong)}")
         if self.state is State.RECORDING:
-            if length != ep.steps:
-                return self._reject("summary", f"rejected a summary of episode {episode_id} with {length} steps "
-                                               f"({ep.steps} recorded, no last step)")
             return self._abort(now, "ended_early", f"the simulator ended episode {episode_id} after {length} steps "
                                                    f"without a last step (reset by someone else?)")
         self._write(ep, self.topics["summary"], SUMMARY_TYPE, data)
         assert ep.ending is not None
-        ep.ending["summary"] = {"success": bool(success), "target": int(target), "length": int(length)}
+        ep.ending["summary"] = {"success": bool(success)}
         return self._finish(now)
 
     def record(self, topic: str, msgtype: str, data: bytes) -> None:
@@ -287,8 +303,7 @@ class EpisodeRecording:
         if ep.steps == 0:
             return False, "the episode has no step yet: discard it instead", []
         self._write(ep, self.topics["summary"], SUMMARY_TYPE, summary(ep.episode_id, ep.target, ep.steps))
-        ep.ending = {"terminated": False, "ended_by": "operator",
-                     "summary": {"success": False, "target": ep.target, "length": ep.steps}}
+        ep.ending = {"terminated": False, "ended_by": "operator", "summary": {"success": False}}
         name = f"episode_{ep.index:06d}"
         return True, f"kept {name} as a cut episode", self._finish(now)
 
@@ -347,6 +362,14 @@ class EpisodeRecording:
             ep.topics_seen.add(topic)
             ep.writer.write(topic, msgtype, time.time_ns(), data, qos=self.offered_qos(topic))
 
+    def on_undecodable(self, topic_key: str, error: str) -> list[Output]:
+        """Bytes on ``topic_key``'s topic that are no message of its type: dropped, counted."""
+        self.undecodable[topic_key] += 1
+        if self.episode is not None:
+            self.episode.undecodable[topic_key] += 1
+        return [Log("warning", f"undecodable-{topic_key}", f"dropped a message on {self.topics.get(topic_key, topic_key)} "
+                                                           f"that does not decode: {error}")]
+
     # ------------------------------------------------------------------ endings
     def _reject(self, reason: str, text: str) -> list[Output]:
         self.rejected[reason] += 1
@@ -366,28 +389,23 @@ class EpisodeRecording:
     def _finish(self, now: float) -> list[Output]:
         ep = self.episode
         assert ep is not None and ep.ending is not None
-        summary = ep.ending.get("summary")
-        agrees = summary is not None and summary["length"] == ep.steps
-        success = summary["success"] if agrees else ep.ending["terminated"]
+        summary = ep.ending.get("summary")   # taken only if it agrees with the bag (on_summary)
+        success = summary["success"] if summary is not None else ep.ending["terminated"]
         poses = self.pose_rejections()
         metadata = {
             "task": self.s.task, "operator": self.s.operator, "episode_id": ep.episode_id,
             "observation_layout": self.layout_version,
-            "target": summary["target"] if agrees else ep.target, "success": bool(success), "length": ep.steps,
+            "target": ep.target, "success": bool(success), "length": ep.steps,
             "ended_by": ep.ending["ended_by"],
             "started_at_utc": datetime.fromtimestamp(ep.started_wall, timezone.utc).isoformat(),
             "duration_s": f"{now - ep.started:.3f}",
             **{f"rejected_{k}": poses.get(k, 0) - self._poses_at_start.get(k, 0) for k in poses},
             **{f"rejected_transitions_{k}": v for k, v in ep.rejected.items()},
+            **{f"undecodable_{k}": v for k, v in ep.undecodable.items()},
         }
         path = ep.writer.close(metadata)
         self.episode, self.state = None, State.IDLE
         self.index += 1
         self.completed += 1
         self.successful += metadata["success"]
-        outputs: list[Output] = [Log("info", "saved", f"saved {Path(path).name}: {ep.steps} steps, "
-                                                      f"success={metadata['success']}")]
-        if summary is not None and not agrees:
-            outputs.append(Log("warning", "summary", f"the simulator's summary says {summary['length']} steps, "
-                                                     f"the bag holds {ep.steps}: the metadata follows the bag"))
-        return outputs
+        return [Log("info", "saved", f"saved {Path(path).name}: {ep.steps} steps, success={metadata['success']}")]

@@ -29,9 +29,11 @@ deadband. Step limit: the displacement's norm is clipped to ``max_step``
 metres; the part beyond it is dropped (the arm never "catches up" on its own).
 
 Rejected samples (never used, never recorded as demonstration data, counted by
-reason): non-finite values, a quaternion whose norm is off by more than
-``quaternion_tolerance``, a timestamp not after the previous sample's, and a
-jump larger than ``tracking_loss_jump`` metres from the previous accepted
+reason): a header frame other than the tracking frame (``pose_frame``, or the
+first accepted pose's), non-finite values, a position farther than
+``position_limit`` from the frame's origin, a quaternion whose norm is off by
+more than ``quaternion_tolerance``, a timestamp not after the previous sample's,
+and a jump larger than ``tracking_loss_jump`` metres from the previous accepted
 sample (tracking loss: the next good sample re-anchors so the gap causes no
 motion). If no accepted sample is younger than ``stale_timeout`` seconds the
 tick yields zero displacement (the watchdog) and the anchor is re-set when the
@@ -55,6 +57,8 @@ class Rejection(str, enum.Enum):
     BAD_QUATERNION = "quaternion is not unit length"
     TIME_BACKWARDS = "timestamp not after the previous sample"
     TRACKING_LOSS = "jump beyond the tracking-loss threshold"
+    WRONG_FRAME = "header frame is not the controller's tracking frame"
+    OUT_OF_RANGE = "position farther from the tracking frame's origin than position_limit"
 
 
 class TickStatus(str, enum.Enum):
@@ -86,9 +90,14 @@ class TeleopConfig:
                                            "displacement.", positive)
     quaternion_tolerance: float = documented(0.05, "Poses whose quaternion norm is off 1 by more than this are "
                                                    "rejected.", positive)
+    pose_frame: str = documented("", "The controller's tracking frame (header.frame_id of its poses); poses in "
+                                     "another frame are rejected. Empty: the frame of the first pose accepted.")
+    position_limit: float = documented(10.0, "Poses farther than this (m) from the tracking frame's origin are "
+                                             "rejected (no tracking space is that large).", positive)
 
     def __post_init__(self) -> None:
-        for name in ("scale", "max_step", "tracking_loss_jump", "stale_timeout", "quaternion_tolerance"):
+        for name in ("scale", "max_step", "tracking_loss_jump", "stale_timeout", "quaternion_tolerance",
+                     "position_limit"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"TeleopConfig.{name} must be > 0, got {getattr(self, name)}")
         for name in ("deadband", "smoothing_tau"):
@@ -129,25 +138,27 @@ class TeleopMapper:
         self._filtered: np.ndarray | None = None   # (3,) low-pass-filtered position
         self._anchor: np.ndarray | None = None     # (3,) filtered position motion is measured from
         self._clutch = False
+        self._frame: str | None = self.config.pose_frame or None   # the tracking frame (once known)
 
     @property
     def clutch_held(self) -> bool:
         return self._clutch
 
     def add_pose(self, t: float, position: np.ndarray, quaternion: np.ndarray,
-                 received_at: float | None = None) -> Rejection | None:
+                 received_at: float | None = None, frame: str | None = None) -> Rejection | None:
         """Feed one controller sample: position (3,) in m, quaternion (4,) as x, y, z, w.
 
         ``t`` is the sample's own timestamp (ordering and filtering use it);
         ``received_at``, if given, is when it arrived on the clock that
         :meth:`tick` is called with (staleness uses it), so that a device whose
-        clock differs from the robot's still works. Returns None if accepted,
-        else the reason it was rejected.
+        clock differs from the robot's still works. ``frame`` is its header
+        frame (None: not checked). Returns None if accepted, else the reason
+        it was rejected.
         """
         received = t if received_at is None else received_at
         position = np.asarray(position, dtype=np.float64).reshape(3)
         quaternion = np.asarray(quaternion, dtype=np.float64).reshape(4)
-        reason = self._validate(t, position, quaternion)
+        reason = self._validate(t, position, quaternion, frame)
         if reason is not None:
             self.rejected[reason] += 1
             if reason is Rejection.TRACKING_LOSS:
@@ -157,6 +168,8 @@ class TeleopMapper:
                 self._anchor = None
                 self._last_time = t
             return reason
+        if frame is not None and self._frame is None:
+            self._frame = frame
         resumed = self._last_received is not None and received - self._last_received > self.config.stale_timeout
         if self._filtered is None or self._last_time is None or resumed:
             # First sample, or the stream resumed after going stale: start afresh here so
@@ -175,9 +188,14 @@ class TeleopMapper:
             self._anchor = self._filtered.copy()
         return None
 
-    def _validate(self, t: float, position: np.ndarray, quaternion: np.ndarray) -> Rejection | None:
+    def _validate(self, t: float, position: np.ndarray, quaternion: np.ndarray,
+                  frame: str | None) -> Rejection | None:
+        if frame is not None and self._frame is not None and frame != self._frame:
+            return Rejection.WRONG_FRAME
         if not (math.isfinite(t) and np.all(np.isfinite(position)) and np.all(np.isfinite(quaternion))):
             return Rejection.NON_FINITE
+        if float(np.linalg.norm(position)) > self.config.position_limit:
+            return Rejection.OUT_OF_RANGE
         if abs(float(np.linalg.norm(quaternion)) - 1.0) > self.config.quaternion_tolerance:
             return Rejection.BAD_QUATERNION
         if self._last_time is not None and t <= self._last_time:

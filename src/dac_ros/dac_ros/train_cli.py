@@ -140,6 +140,13 @@ def default_run_dir(settings: dict[str, Any]) -> Path:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``dac_train``; returns the exit status (0 after a signal, once the checkpoint is saved)."""
     stop = StopRequest(interrupt=Interrupted).install()
+    try:
+        return _main(argv, stop)
+    finally:
+        stop.uninstall()
+
+
+def _main(argv: list[str] | None, stop: StopRequest) -> int:
     args = build_parser().parse_args(argv)
     state: dict[str, Any] = {}
     try:
