@@ -18,9 +18,9 @@ TINY = ["--demos", "2", "--steps", "300", "--eval-every", "150", "--eval-episode
         "--gif-episodes", "1"]
 
 
-def _demo(out: Path, *args: str) -> subprocess.Popen:
+def _demo(out: Path, *args: str, log=subprocess.PIPE) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, str(ROOT / "tools" / "demo.py"), *TINY, "--out", str(out), *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=dict(os.environ))
+                            stdout=log, stderr=subprocess.STDOUT, text=True, env=dict(os.environ))
 
 
 def test_tiny_demo_runs_end_to_end_and_leaves_every_artifact(tmp_path):
@@ -62,19 +62,18 @@ def test_tiny_demo_runs_end_to_end_and_leaves_every_artifact(tmp_path):
 
 
 def test_ctrl_c_stops_every_process(tmp_path, ros_client):
-    out = tmp_path / "demo"
-    proc = _demo(out)
+    out, log_path = tmp_path / "demo", tmp_path / "demo.log"
+    with open(log_path, "w") as log_file:
+        proc = _demo(out, log=log_file)
     started = time.monotonic()
-    while time.monotonic() - started < 120:       # wait until the recording nodes are up
-        names = {n for n, _ in ros_client.node.get_node_names_and_namespaces()}
-        if {"kuka_sim", "demo_recorder", "synthetic_teleop"} <= names:
+    while time.monotonic() - started < 240:       # wait until the recording is under way: one episode saved
+        if "record: 1 episodes saved" in log_path.read_text() or proc.poll() is not None:
             break
         ros_client.spin_for(0.2)
-    else:
-        proc.kill()
-        pytest.fail("the recording nodes never appeared:\n" + proc.communicate()[0][-3000:])
+    assert proc.poll() is None, "the demo ended before it was interrupted:\n" + log_path.read_text()[-3000:]
     proc.send_signal(signal.SIGINT)
-    log, _ = proc.communicate(timeout=60)
+    proc.wait(timeout=60)
+    log = log_path.read_text()
     assert proc.returncode == 130, log[-3000:]
     assert "interrupted" in log
 

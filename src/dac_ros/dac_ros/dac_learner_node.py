@@ -357,7 +357,7 @@ class DacLearner(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    run_node(DacLearner, args, on_stop=DacLearner.on_stop, program="dac_learner")
+    run_node(DacLearner, args, on_stop=DacLearner.on_stop, program="dac_learner", events_executor=True)
 
 
 if __name__ == "__main__":

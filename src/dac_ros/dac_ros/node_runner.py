@@ -30,10 +30,14 @@ SPIN_PERIOD_S = 0.05
 
 def run_node(make_node: Callable[[], N], args: list[str] | None = None,
              on_stop: Callable[[N], None] | None = None, on_exit: Callable[[N], None] | None = None,
-             program: str | None = None) -> None:
+             program: str | None = None, events_executor: bool = False) -> None:
     """Build the node and spin it until SIGINT/SIGTERM, an external shutdown, or ``SystemExit`` from
     a callback. ``on_stop`` runs on a signal or shutdown only (e.g. save a checkpoint), ``on_exit``
-    always, before the node is destroyed. Exits the process with the resulting status."""
+    always, before the node is destroyed. Exits the process with the resulting status.
+
+    ``events_executor``: spin with rclpy's EventsExecutor (each message, timer and answer an event
+    in a C++ queue) instead of the SingleThreadedExecutor, which rebuilds its wait set in Python on
+    every pass: for a node whose messages arrive fast while it computes (dac_learner)."""
     program = program or os.path.basename(sys.argv[0]) or "node"
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest().install()
@@ -44,7 +48,11 @@ def run_node(make_node: Callable[[], N], args: list[str] | None = None,
         sys.exit(report(program, error))
     status = 0
     try:
-        executor = SingleThreadedExecutor()
+        if events_executor:
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
         executor.add_node(node)
         while stop.signal is None and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
