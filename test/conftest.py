@@ -1,8 +1,8 @@
 """Workspace-wide test configuration.
 
-Every test session gets its own ROS_DOMAIN_ID (each pytest-xdist worker one of
-its own), with discovery kept on this machine, so that concurrent runs (and
-leftover processes) never hear each other. Fixtures for processes and in-test ROS clients live in ros_harness.py.
+Every test session gets its own ROS_DOMAIN_ID, with discovery kept on this
+machine, so that concurrent runs (and leftover processes) never hear each
+other. Fixtures for processes and in-test ROS clients live in ros_harness.py.
 """
 from __future__ import annotations
 
@@ -17,9 +17,7 @@ from ros_harness import RosClient, NodeProcess, start_node  # noqa: F401  (re-ex
 def pytest_configure(config: pytest.Config) -> None:
     if "DAC_TEST_DOMAIN_ID" not in os.environ:
         os.environ["DAC_TEST_DOMAIN_ID"] = str(random.SystemRandom().randint(10, 100))
-    # pytest-xdist's workers (gw0, gw1, ...) inherit the session's domain: each takes its own above it.
-    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw-1")[2:]
-    os.environ["ROS_DOMAIN_ID"] = str(int(os.environ["DAC_TEST_DOMAIN_ID"]) + 1 + int(worker))
+    os.environ["ROS_DOMAIN_ID"] = os.environ["DAC_TEST_DOMAIN_ID"]
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
     # Torch on one thread, here and in the processes tests start: the networks are small, and on
