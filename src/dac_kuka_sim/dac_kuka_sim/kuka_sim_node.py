@@ -159,6 +159,7 @@ class KukaSimNode(Node):
         self._episode_over = False
         self._latest: tuple[np.ndarray, float] | None = None   # realtime: (action, receipt time)
         self._counts = {"steps": 0, "rejected": 0}
+        self._warned: dict[str, float] = {}
 
         reliable = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_transition = self.create_publisher(Transition, "transition", QoSProfile(
@@ -195,24 +196,30 @@ class KukaSimNode(Node):
             values[name] = value
         return Parameters(**values)
 
+    def _warn(self, key: str, text: str) -> None:
+        """A warning at most every WARN_EVERY_S per key (rclpy's own throttle inspects the caller's
+        frame on every call, about 1 ms: too dear for a node taking a flood of bad commands)."""
+        now = time.monotonic()
+        if now - self._warned.get(key, -WARN_EVERY_S) >= WARN_EVERY_S:
+            self._warned[key] = now
+            self.get_logger().warn(text)
+
     # -- callbacks ----------------------------------------------------------------------------
     def _on_command(self, msg: TwistStamped) -> None:
         check = conversions.twist_to_action(msg, self._period, self.env.max_step, self.params.frame_id,
                                             self.params.reject_ratio)
         if check.action is None:
             self._counts["rejected"] += 1
-            self.get_logger().warn(f"command rejected: {check.problem}", throttle_duration_sec=WARN_EVERY_S)
+            self._warn(" ".join(check.problem.split()[:2]), f"command rejected: {check.problem}")
             return
         if check.clipped:
-            self.get_logger().warn("command beyond the maximum step: clipped", throttle_duration_sec=WARN_EVERY_S)
+            self._warn("clipped", "command beyond the maximum step: clipped")
         if check.angular_ignored:
-            self.get_logger().warn("angular velocity ignored: the tool is held pointing down",
-                                   throttle_duration_sec=WARN_EVERY_S)
+            self._warn("angular", "angular velocity ignored: the tool is held pointing down")
         if self.params.mode == "realtime":
             self._latest = (check.action, time.monotonic())
         elif self._episode_over:
-            self.get_logger().warn("episode over and auto_reset is false: command dropped, call reset_episode",
-                                   throttle_duration_sec=WARN_EVERY_S)
+            self._warn("dropped", "episode over and auto_reset is false: command dropped, call reset_episode")
         else:
             self._step(check.action)
 

@@ -228,7 +228,7 @@ class DacLearner(Node):
                 sim, int(msg.episode_id), int(msg.step), msg.observation, msg.action, msg.next_observation,
                 bool(msg.terminated), bool(msg.truncated), float(msg.reward), frame=msg.header.frame_id))
         except Rejected as error:
-            self.get_logger().warning(f"rejected a transition: {error}", throttle_duration_sec=WARN_EVERY_S)
+            self.log("warning", f"reject-{error.reason}", f"rejected a transition: {error}")
 
     def on_tick(self) -> None:
         if not self.started:
@@ -301,7 +301,7 @@ class DacLearner(Node):
     def deploy_step(self, sim: str, obs: np.ndarray) -> None:
         if self.paused or obs.shape != (self.obs_dim,) or not np.all(np.isfinite(obs)):
             if not self.paused:
-                self.get_logger().warning("bad observation: holding still", throttle_duration_sec=WARN_EVERY_S)
+                self.log("warning", "bad-observation", "bad observation: holding still")
             self.send(sim, np.zeros(self.act_dim))
             return
         self.send(sim, self.agent.act(obs, explore=False))
@@ -322,7 +322,7 @@ class DacLearner(Node):
                                     msg.next_observation, bool(msg.terminated), bool(msg.truncated),
                                     float(msg.reward), frame=msg.header.frame_id)
         except Rejected as error:
-            self.get_logger().warning(f"rejected a demonstration step: {error}", throttle_duration_sec=WARN_EVERY_S)
+            self.log("warning", f"reject-demo-{error.reason}", f"rejected a demonstration step: {error}")
             return
         if episode is None:
             return

@@ -142,7 +142,7 @@ class DemoRecorder(Node):
         reason = self.mapper.add_pose(stamp, np.array([p.x, p.y, p.z]), np.array([q.x, q.y, q.z, q.w]),
                                       received_at=now, frame=msg.header.frame_id)
         if reason is not None:
-            self.get_logger().warning(f"rejected a controller pose: {reason.value}", throttle_duration_sec=1.0)
+            self.log("warning", f"reject-pose-{reason.name}", f"rejected a controller pose: {reason.value}")
             return
         self.rec.record(self.topics["pose"], "geometry_msgs/msg/PoseStamped", data)
 
@@ -156,8 +156,7 @@ class DemoRecorder(Node):
     def on_tick(self) -> None:
         displacement, status = self.mapper.tick(time.monotonic())
         if status is TickStatus.STALE:
-            self.get_logger().warning("controller pose stream stale: sending zero displacement",
-                                      throttle_duration_sec=WARN_EVERY_S)
+            self.log("warning", "stale", "controller pose stream stale: sending zero displacement")
         self.publish_command(displacement)
 
     def on_watchdog(self) -> None:
