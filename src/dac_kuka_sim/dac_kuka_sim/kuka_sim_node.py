@@ -79,9 +79,6 @@ from .scene import JOINT_NAMES
 
 MODES = ("lockstep", "realtime")
 #: The episode goal's QoS: a subscriber that joins later gets the goal of the episode in progress.
-#: Commands: deep enough that a burst of other publishers' messages (a flood of bad ones, say)
-#: does not push a learner's lockstep command out before it is taken.
-COMMAND_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 GOAL_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 WARN_EVERY_S = 5.0
@@ -173,7 +170,7 @@ class KukaSimNode(Node):
         self.pub_image = self.create_publisher(Image, "camera/image_raw", QoSProfile(
             depth=2, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)) \
             if p.publish_images else None
-        self.create_subscription(TwistStamped, "delta_twist_cmds", self._on_command, COMMAND_QOS)
+        self.create_subscription(TwistStamped, "delta_twist_cmds", self._on_command, reliable)
         self.create_service(ResetEpisode, "reset_episode", self._on_reset)
         self._new_episode(seed=-1, target=-1, evaluation=False)
         if p.mode == "realtime":
