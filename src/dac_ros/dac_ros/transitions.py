@@ -42,17 +42,6 @@ def as_vector(value: Any, size: int, what: str) -> np.ndarray:
     return array
 
 
-def checked_step(obs: Any, action: Any, next_obs: Any, obs_dim: int, act_dim: int,
-                 action_bound: float | None = ACTION_BOUND) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The step's arrays, checked: sizes, finiteness, and actions within ``action_bound``."""
-    o = as_vector(obs, obs_dim, "observation")
-    a = as_vector(action, act_dim, "action")
-    n = as_vector(next_obs, obs_dim, "next observation")
-    if action_bound is not None and np.any(np.abs(a) > action_bound):
-        raise Rejected("action_range", f"action {a.tolist()} is outside [-1, 1]")
-    return o, a, n
-
-
 @dataclass(frozen=True)
 class TransitionRules:
     """What every node that takes transitions (demo_recorder, dac_learner) asks of them beyond their
@@ -90,7 +79,11 @@ class StepCheck:
         """The step's arrays as float32 vectors, or :class:`Rejected` saying what is wrong."""
         if self.frame_id is not None and frame != self.frame_id:
             raise Rejected("frame", f"header frame {frame!r} is not the simulators' {self.frame_id!r}")
-        o, a, n = checked_step(obs, action, next_obs, self.obs_dim, self.act_dim)
+        o = as_vector(obs, self.obs_dim, "observation")
+        a = as_vector(action, self.act_dim, "action")
+        n = as_vector(next_obs, self.obs_dim, "next observation")
+        if np.any(np.abs(a) > ACTION_BOUND):
+            raise Rejected("action_range", f"action {a.tolist()} is outside [-1, 1]")
         if not math.isfinite(reward):
             raise Rejected("non_finite", "reward is NaN or inf")
         for what, array in (("observation", o), ("next observation", n)):
