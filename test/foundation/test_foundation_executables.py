@@ -8,11 +8,13 @@ from __future__ import annotations
 import ast
 import os
 import signal
-import time
+import subprocess
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from ros_harness import NodeProcess, RosClient, start_node
 
 ROOT = Path(__file__).resolve().parents[2]
 # Extra arguments an executable needs to start in a test ("{tmp}" is a scratch directory).
@@ -26,6 +28,10 @@ START_ARGS: dict[tuple[str, str], list[str]] = {
 READY_LINES: dict[tuple[str, str], str] = {
     ("dac_ros", "dac_train"): "run directory",
 }
+#: How long the executables run side by side before SIGINT: each must stay up that long.
+HOLD_S = 3.0
+#: How long each may take to exit after SIGINT.
+STOP_TIMEOUT_S = 20.0
 # Command-line tools that do one job and exit rather than run until stopped:
 # each must succeed with these arguments instead of waiting for SIGINT.
 ONE_SHOT_TOOLS: dict[tuple[str, str], list[str]] = {
@@ -69,8 +75,6 @@ def test_some_executables_are_declared():
 
 @pytest.mark.parametrize(("package", "executable"), list(ONE_SHOT_TOOLS), ids=[f"{p}/{e}" for p, e in ONE_SHOT_TOOLS])
 def test_command_line_tool_runs_and_exits_zero(package, executable):
-    import subprocess
-
     from ros_harness import ROS2RUN
 
     result = subprocess.run([str(ROS2RUN), package, executable, *ONE_SHOT_TOOLS[(package, executable)]],
@@ -90,28 +94,63 @@ def test_executable_is_where_ros2_run_looks(package, executable):
     assert os.access(path, os.X_OK), f"{path} has no run bit"
 
 
+@dataclass
+class Lifecycle:
+    """What one long-running executable did when started beside the others and sent SIGINT."""
+
+    proc: NodeProcess
+    started: bool = False
+    alive_after_hold: bool = False
+    exit_code: int | None = None
+
+
+@pytest.fixture(scope="module")
+def lifecycles(tmp_path_factory) -> dict[tuple[str, str], Lifecycle]:
+    """Start every long-running executable at once, wait until each is up (a ROS node is in the
+    graph under its executable's name; a command-line tool printed its ready line), let them run
+    for HOLD_S together, then SIGINT them all. Side by side, the suite pays one start-up, not nine."""
+    client = RosClient()
+    runs: dict[tuple[str, str], Lifecycle] = {}
+    try:
+        for package, executable in LONG_RUNNING:
+            tmp = tmp_path_factory.mktemp(executable)
+            args = [arg.replace("{tmp}", str(tmp)) for arg in START_ARGS.get((package, executable), [])]
+            runs[(package, executable)] = Lifecycle(start_node(package, executable, *args, log_dir=tmp))
+
+        def up(key: tuple[str, str], run: Lifecycle) -> bool:
+            if key in READY_LINES:
+                return READY_LINES[key] in run.proc.log()
+            return key[1] in {name for name, _ in client.node.get_node_names_and_namespaces()}
+
+        def settled() -> bool:
+            for key, run in runs.items():
+                run.started = run.started or (run.proc.alive() and up(key, run))
+            return all(run.started or not run.proc.alive() for run in runs.values())
+
+        client.spin_until(settled, timeout=180)
+        client.spin_for(HOLD_S)
+        for run in runs.values():
+            run.alive_after_hold = run.proc.alive()
+            if run.alive_after_hold:
+                run.proc.popen.send_signal(signal.SIGINT)
+        for run in runs.values():
+            if run.alive_after_hold:
+                try:
+                    run.exit_code = run.proc.popen.wait(timeout=STOP_TIMEOUT_S)
+                except subprocess.TimeoutExpired:
+                    pass  # still running: exit_code stays None and the test names it
+    finally:
+        for run in runs.values():
+            run.proc.stop()
+        client.close()
+    return runs
+
+
 @pytest.mark.ros
 @pytest.mark.parametrize(("package", "executable"), LONG_RUNNING, ids=[f"{p}/{e}" for p, e in LONG_RUNNING])
-def test_executable_starts_and_stops_cleanly_on_sigint(package, executable, node_process, ros_client, tmp_path):
-    before = set(ros_client.node.get_node_names_and_namespaces())
-    args = [arg.replace("{tmp}", str(tmp_path)) for arg in START_ARGS.get((package, executable), [])]
-    proc = node_process(package, executable, *args)
-
-    ready_line = READY_LINES.get((package, executable))
-
-    def started() -> bool:
-        if not proc.alive():
-            return True
-        if ready_line is not None:
-            return ready_line in proc.log()
-        return bool(set(ros_client.node.get_node_names_and_namespaces()) - before)
-
-    # A ROS node shows up in the graph; a command-line tool prints its ready line; both keep running.
-    assert ros_client.spin_until(started, timeout=120), f"{package}/{executable} did not start:\n{proc.log()}"
-    assert proc.alive(), f"{package}/{executable} exited early (code {proc.popen.returncode}):\n{proc.log()}"
-    deadline = time.monotonic() + 3.0
-    while time.monotonic() < deadline and proc.alive():
-        ros_client.spin_for(0.1)
-    assert proc.alive(), f"{package}/{executable} exited early (code {proc.popen.returncode}):\n{proc.log()}"
-    code = proc.stop(signal.SIGINT, timeout=20)
-    assert code == 0, f"{package}/{executable} exited with {code} on SIGINT:\n{proc.log()}"
+def test_executable_starts_and_stops_cleanly_on_sigint(package, executable, lifecycles):
+    run = lifecycles[(package, executable)]
+    name = f"{package}/{executable}"
+    assert run.started, f"{name} did not start (exit code {run.proc.popen.returncode}):\n{run.proc.log()}"
+    assert run.alive_after_hold, f"{name} exited early (code {run.proc.popen.returncode}):\n{run.proc.log()}"
+    assert run.exit_code == 0, f"{name} exited with {run.exit_code} on SIGINT:\n{run.proc.log()}"

@@ -46,12 +46,13 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 
-from dac_ros.core.config import AgentConfig, problems, variant
+from dac_ros.core.config import AgentConfig, variant
 from dac_ros.core.training import LoopConfig
 from dac_ros.learner import Command, LearnerSettings, OnlineConfig, OnlineLearner, Rejected, Reset, Warning
 from dac_ros.liveness import LivenessConfig, PeerGone
 from dac_ros.node_runner import KeyedThrottle, run_node
 from dac_ros.ros_params import ParameterError, dataclass_from_params, dataclass_params, declare_all
+from dac_ros.settings import problems
 from dac_ros.tasks import train_seed
 from dac_ros.transitions import EpisodeAssembler, StepCheck, TransitionRules
 

@@ -30,7 +30,7 @@ from typing import ClassVar, Sequence
 
 import numpy as np
 
-from dac_ros.core.config import documented, non_negative, one_of, positive, problems
+from dac_ros.settings import documented, non_negative, one_of, positive, problems
 
 INPUTS = ("twist", "twist_stamped", "joy")
 USUAL_TOPICS = {"twist": "cmd_vel", "twist_stamped": "cmd_vel", "joy": "joy"}

@@ -39,9 +39,10 @@ from typing import Any
 
 import numpy as np
 
-from dac_ros.core.config import VARIANTS, documented, non_empty, non_negative, one_of, positive
+from dac_ros.core.config import VARIANTS
 from dac_ros.core.training import LoopConfig, next_eval_step
 from dac_ros.liveness import LivenessConfig, PeerGone
+from dac_ros.settings import documented, non_empty, non_negative, one_of, positive
 from dac_ros.transitions import Rejected, StepCheck, as_vector
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from dac_ros.core.config import documented, non_negative, positive
+from dac_ros.settings import documented, non_negative, positive
 
 
 @dataclass

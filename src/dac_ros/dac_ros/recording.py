@@ -37,8 +37,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from dac_ros.core.config import documented, non_negative, one_of, positive
 from dac_ros.liveness import LivenessConfig, PeerGone
+from dac_ros.settings import documented, non_negative, one_of, positive
 from dac_ros.transitions import Rejected, StepCheck, TransitionRules
 
 TRANSITION_TYPE = "dac_msgs/msg/Transition"

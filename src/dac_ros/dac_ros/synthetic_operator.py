@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dac_ros.core.config import documented, non_negative, positive, unit_interval
+from dac_ros.settings import documented, non_negative, positive, unit_interval
 from dac_ros.teleop import rotation_from_rpy
 
 

@@ -21,8 +21,8 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
 
 from dac_ros.node_runner import run_node
-from dac_ros.core.config import documented, non_empty, one_of, positive
 from dac_ros.ros_params import dataclass_from_params, dataclass_params, declare_all
+from dac_ros.settings import documented, non_empty, one_of, positive
 from dac_ros.synthetic_operator import OperatorConfig, SyntheticOperator
 
 @dataclass

@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dac_ros.core.config import documented, non_negative, positive
+from dac_ros.settings import documented, non_negative, positive
 
 
 class Rejection(str, enum.Enum):

@@ -173,8 +173,9 @@ def _train(args: argparse.Namespace, state: dict[str, Any]) -> int:
 
     from dac_ros.core.agent import DACAgent
     from dac_ros.core.bc import BCAgent
-    from dac_ros.core.config import AgentConfig, BCConfig, problems, tuple_fields
+    from dac_ros.core.config import AgentConfig, BCConfig
     from dac_ros.core.training import LoopConfig, TrainingLoop, train_bc
+    from dac_ros.settings import problems, tuple_fields
 
     torch.set_num_threads(max(1, args.threads))
     if args.resume:

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from dac_ros.core.config import documented, non_empty
+from dac_ros.settings import documented, non_empty
 
 ACTION_BOUND = 1.0 + 1e-6
 #: Float32 slack on the observation bounds (the simulator clips to them exactly).

@@ -35,7 +35,7 @@ from urllib.parse import urlsplit
 
 import numpy as np
 
-from dac_ros.core.config import documented, positive, problems
+from dac_ros.settings import documented, positive, problems
 from dac_ros.devices import (BACKSPACE, COMMANDS, DIRECTIONS, DOWN, EPISODE_ACTIONS, LEFT, PAGE_DOWN, PAGE_UP, RIGHT,
                              UP, JoyConfig, KeyboardConfig, PoseIntegrator, RecorderStatus, StreamConfig, button,
                              three_finite, three_indices)

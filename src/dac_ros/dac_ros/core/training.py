@@ -11,8 +11,8 @@ from typing import Any, Callable
 
 from dac_ros.core.agent import DACAgent
 from dac_ros.core.bc import BCAgent
-from dac_ros.core.config import documented, non_negative, positive
 from dac_ros.core.evaluation import evaluate
+from dac_ros.settings import documented, non_negative, positive
 
 Callback = Callable[[dict[str, Any]], None]
 
