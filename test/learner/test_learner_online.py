@@ -31,6 +31,8 @@ class FakeSims:
         self.obs = {}
         self.steps = {n: 0 for n in names}
         self.log: list[tuple] = []
+        self.publishers = 1               # publishers on each transition topic, as the node counts them
+        self.taken: list[np.ndarray] = []  # every (obs, action, next_obs) row the simulators produced
 
     def run(self, learner: OnlineLearner, max_updates_per_poll: int = 1000, order=None) -> None:
         queue = list(learner.start())
@@ -59,8 +61,9 @@ class FakeSims:
                 step = self.steps[out.sim]
                 self.steps[out.sim] += 1
                 prev, self.obs[out.sim] = self.obs[out.sim], nxt
+                self.taken.append(np.concatenate([prev, out.action, nxt]).astype(np.float32))
                 queue += learner.on_transition(out.sim, self.episode_ids[out.sim], step, prev, out.action, nxt,
-                                               terminated, truncated, reward)
+                                               terminated, truncated, reward, publishers=self.publishers)
 
 
 @pytest.mark.parametrize("schedule,chunk", [("episode", 1000), ("step", 1000), ("episode", 4), ("step", 3)])
@@ -235,3 +238,79 @@ def test_the_agent_grows_its_expert_buffer_with_more_demonstrations():
     assert len(agent.expert) == before + added
     batch = agent.expert.sample(64)
     assert batch.obs.shape == (64, PointReach.obs_dim + 1)
+
+
+# ---------------------------------------------------------------- a second publisher on a transition topic
+
+def test_with_a_second_publisher_on_the_topic_steps_are_held_until_the_next_one_continues_them():
+    learner, agent, cmd, args = started_learner()
+    learner.on_transition(**args, publishers=2)
+    assert agent.env_steps == 0 and len(agent.replay) == 0 and learner.steps_taken == 1   # held, not stored
+    second = learner.sims["a"].last_output
+    nxt = args["next_observation"] + 0.01
+    learner.on_transition(**{**args, "step": 1, "observation": args["next_observation"], "action": second.action,
+                             "next_observation": nxt}, publishers=2)
+    assert agent.env_steps == 1 and len(agent.replay) == 1        # step 0 stored; step 1 held
+    stored = agent.replay.all().obs_act[0, :PointReach.obs_dim]
+    np.testing.assert_allclose(stored.numpy()[:len(args["observation"])], args["observation"], rtol=1e-6)
+    third = learner.sims["a"].last_output
+    learner.on_transition(**{**args, "step": 2, "observation": nxt, "action": third.action,
+                             "next_observation": nxt + 0.01}, publishers=1)
+    assert agent.env_steps == 3                                   # one publisher again: stored at once
+
+
+@pytest.mark.parametrize("forged_first", [True, False])
+def test_two_different_steps_for_one_place_drop_the_held_step_and_abort_the_episode(forged_first):
+    learner, agent, cmd, args = started_learner()
+    forged = {**args, "next_observation": args["next_observation"] + 1e-4}
+    first, second = (forged, args) if forged_first else (args, forged)
+    learner.on_transition(**first, publishers=2)
+    outputs = learner.on_transition(**second, publishers=2)
+    assert [type(o).__name__ for o in outputs] == ["Warning", "Reset"]
+    assert "another node publishes on a/transition" in outputs[0].text
+    assert learner.aborted == {"conflict": 1} and learner.rejected == {"conflict": 1}
+    assert agent.env_steps == 0 and len(agent.replay) == 0        # neither copy was learned from
+
+
+def test_an_exact_copy_of_the_held_step_is_refused_and_the_step_kept():
+    learner, agent, cmd, args = started_learner()
+    learner.on_transition(**args, publishers=2)
+    with pytest.raises(RejectedTransition) as caught:
+        learner.on_transition(**args, publishers=2)
+    assert caught.value.reason == "duplicate" and learner.aborted == {}
+    assert learner.sims["a"].held is not None
+
+
+def test_a_held_last_step_is_stored_at_the_next_reset_or_dropped_on_a_conflicting_copy():
+    for conflict in (False, True):
+        learner, agent, cmd, args = started_learner()
+        outputs = learner.on_transition(**{**args, "terminated": True}, publishers=2)
+        assert [type(o).__name__ for o in outputs] == ["Reset"] and agent.env_steps == 0
+        if conflict:
+            [warning] = learner.on_transition(**{**args, "terminated": True, "reward": args["reward"] + 1.0},
+                                              publishers=2)
+            assert "the step is dropped" in warning.text
+        env = PointReach()
+        obs, _ = env.reset(seed=outputs[0].seed)
+        learner.on_reset("a", True, 4, obs)
+        assert agent.env_steps == (0 if conflict else 1)
+        assert len(agent.replay) == (0 if conflict else 2)       # the step and its absorbing transition
+        assert agent.episodes == (0 if conflict else 1)          # an episode left without steps is none
+
+
+def test_a_whole_run_with_a_second_publisher_stores_only_the_simulators_steps_and_finishes():
+    agent = small_agent()
+    learner = OnlineLearner(agent, ["a", "b"], PointReach.obs_dim, PointReach.act_dim,
+                            OnlineConfig(loop=LOOP, max_update_lag=50))
+    sims = FakeSims(["a", "b"])
+    sims.publishers = 2
+    sims.run(learner)
+    assert LOOP.total_steps - 2 <= agent.env_steps <= LOOP.total_steps   # at most a held step each is left
+    batch = agent.replay.all()
+    real = agent.replay.all().obs[:, -1] == 0                              # rows that are no absorbing transition
+    assert int(real.sum()) == agent.env_steps                                # each step stored once
+    taken = {row.tobytes() for row in sims.taken}
+    d = PointReach.obs_dim
+    for obs, act, nxt in zip(batch.obs[real], batch.act[real], batch.next_obs[real]):
+        row = np.concatenate([obs[:d].numpy(), act.numpy(), nxt[:d].numpy()]).astype(np.float32)
+        assert row.tobytes() in taken

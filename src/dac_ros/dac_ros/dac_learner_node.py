@@ -227,7 +227,8 @@ class DacLearner(Node):
                 return
             self.dispatch(self.learner.on_transition(
                 sim, int(msg.episode_id), int(msg.step), msg.observation, msg.action, msg.next_observation,
-                bool(msg.terminated), bool(msg.truncated), float(msg.reward), frame=msg.header.frame_id))
+                bool(msg.terminated), bool(msg.truncated), float(msg.reward), frame=msg.header.frame_id,
+                publishers=self.count_publishers(f"{sim}/transition")))
         except Rejected as error:
             self.log("warning", f"reject-{error.reason}", f"rejected a transition: {error}")
 

@@ -29,11 +29,20 @@ there, as by a time limit; an evaluation episode is run again with the same seed
 the simulator reset; an unanswered reset
 is asked again after ``reply_timeout``; a simulator silent for ``peer_timeout`` raises
 :class:`~dac_ros.liveness.PeerGone`. Lockstep training never waits forever.
+
+A second publisher on a simulator's transition topic (a stray node, a second simulator
+started in the same namespace) can send a step that continues the episode exactly and
+that no check can tell from the simulator's own. The caller says how many publishers the
+topic had when a step arrived; with more than one, the step is *held*: it enters the
+replay buffer only once the simulator's next step continues it (or, for an episode's
+last step, once the next reset is answered). Two different steps for the same place
+are a conflict: the held one is dropped and the episode aborted. With one publisher,
+steps are stored at once, exactly as in-process.
 """
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 from typing import Any
 
@@ -108,6 +117,27 @@ class _Sim:
     asked_at: float | None = None                # when (None: the clock has not ticked since)
     retries: int = 0
     heard_at: float | None = None                # last answer or transition from it
+    held: _Step | None = None                    # taken while others published on its topic: not stored yet
+
+
+@dataclass(frozen=True)
+class _Step:
+    """One training step taken from a simulator, as it will be stored."""
+
+    episode_id: int
+    step: int
+    obs: np.ndarray
+    act: np.ndarray
+    next_obs: np.ndarray
+    terminated: bool
+    truncated: bool
+    reward: float
+    cut: bool = False          # the learner ends the episode after it (step budget, max_steps_per_episode)
+
+    def same_as(self, other: "_Step") -> bool:
+        return (np.array_equal(self.obs, other.obs) and np.array_equal(self.act, other.act)
+                and np.array_equal(self.next_obs, other.next_obs) and self.terminated == other.terminated
+                and self.truncated == other.truncated and self.reward == other.reward)
 
 
 #: How far a simulator's recorded action may be from the command (float32 round trips through m/s).
@@ -152,13 +182,18 @@ class OnlineLearner:
     # ------------------------------------------------------------------ state
 
     @property
+    def steps_taken(self) -> int:
+        """Training steps taken: those stored in the agent and those held (see the module docstring)."""
+        return self.agent.env_steps + sum(s.held is not None for s in self.sims.values())
+
+    @property
     def done_training(self) -> bool:
-        return self.agent.env_steps >= self.cfg.loop.total_steps
+        return self.steps_taken >= self.cfg.loop.total_steps
 
     @property
     def evaluation_due(self) -> bool:
         """An evaluation is due or running (training episodes finish, then evaluation episodes run)."""
-        return not self.final_evaluation_done and (self.agent.env_steps >= self.next_eval or self.done_training)
+        return not self.final_evaluation_done and (self.steps_taken >= self.next_eval or self.done_training)
 
     def _lagging(self) -> bool:
         return self.agent.pending_updates > self.cfg.max_update_lag
@@ -241,6 +276,9 @@ class OnlineLearner:
         sim.heard_at = self.now
         if sim.phase is not Phase.RESETTING:
             return []
+        if sim.held is not None:   # the episode's last step: nothing contradicted it in a round trip
+            self._store(sim.held)
+            sim.held = None
         if not success:
             return self._reset(sim, sim.seed, sim.evaluation)  # ask again; the node logs why it failed
         try:
@@ -256,6 +294,7 @@ class OnlineLearner:
     def _abort(self, sim: _Sim, reason: str, text: str) -> list[Output]:
         """End ``sim``'s episode where it is (it cannot go on) and start another."""
         self.aborted[reason] += 1
+        sim.held = None           # nothing continued it: it never enters the buffer
         warning = Warning(f"abort-{reason}", f"{sim.name or '/'}: {text}; episode {sim.episode_id} aborted after "
                                              f"{sim.step} steps, resetting the simulator", throttle=False)
         if sim.evaluation:  # not counted: the same evaluation episode runs again
@@ -266,9 +305,10 @@ class OnlineLearner:
 
     def on_transition(self, sim_name: str, episode_id: int, step: int, observation: Any, action: Any,
                       next_observation: Any, terminated: bool, truncated: bool, reward: float,
-                      frame: str | None = None) -> list[Output]:
-        """One simulator step (``frame``: its header frame). Raises RejectedTransition for anything that
-        must not be learned from; returns the outputs it leads to (the next command, a reset)."""
+                      frame: str | None = None, publishers: int = 1) -> list[Output]:
+        """One simulator step (``frame``: its header frame; ``publishers``: how many publishers its topic had
+        when it arrived). Raises RejectedTransition for anything that must not be learned from; returns the
+        outputs it leads to (the next command, a reset)."""
         sim = self.sims.get(sim_name)
         if sim is None:
             raise self._reject("unknown_sim", f"transition from unknown simulator {sim_name!r}")
@@ -277,6 +317,9 @@ class OnlineLearner:
         except Rejected as error:
             raise self._reject(error.reason, f"{sim_name or '/'}: {error}") from None
         sim.heard_at = self.now
+        taken = _Step(int(episode_id), int(step), obs, act, next_obs, bool(terminated), bool(truncated), float(reward))
+        if sim.held is not None and (taken.episode_id, taken.step) == (sim.held.episode_id, sim.held.step):
+            return self._second_claim(sim, taken)
         if sim.phase is not Phase.RUNNING:
             raise self._reject("unexpected", f"transition of episode {episode_id} on {sim_name!r}, which is not "
                                              f"running an episode")
@@ -296,6 +339,9 @@ class OnlineLearner:
         if asked is not None and not np.allclose(act, asked, atol=ACTION_TOLERANCE):
             raise self._reject("action_mismatch", f"step {step} on {sim_name!r} applied {act.tolist()}, not the "
                                                   f"command {asked.tolist()}")
+        if sim.held is not None:   # this step continues the held one: that one was the simulator's
+            self._store(sim.held)
+            sim.held = None
         sim.step += 1
         sim.episode_return += float(reward)
         ended = bool(terminated or truncated)
@@ -303,16 +349,42 @@ class OnlineLearner:
             if self.done_training:
                 # Another simulator used up the step budget: this episode is cut, its step unused.
                 return self._next_episode(sim)
-            self.agent.observe(obs, act, next_obs, bool(terminated), bool(truncated), reward=float(reward))
-            if not ended and (self.done_training or sim.step >= self.cfg.max_steps_per_episode):
-                self.agent.end_episode()  # cut by the budget (or a simulator without a time limit)
-                ended = True
+            cut = not ended and (self.steps_taken + 1 >= self.cfg.loop.total_steps
+                                 or sim.step >= self.cfg.max_steps_per_episode)
+            taken = replace(taken, cut=cut)
+            if publishers > 1:
+                sim.held = taken
+            else:
+                self._store(taken)
+            ended = ended or cut
         sim.obs = next_obs
         if not ended:
             return self._act(sim)
         if sim.evaluation:
             self.eval_results.append((bool(terminated), sim.episode_return, sim.step))
         return self._next_episode(sim)
+
+    def _store(self, step: _Step) -> None:
+        self.agent.observe(step.obs, step.act, step.next_obs, step.terminated, step.truncated, reward=step.reward)
+        if step.cut:
+            self.agent.end_episode()   # cut by the budget (or a simulator without a time limit)
+
+    def _second_claim(self, sim: _Sim, taken: _Step) -> list[Output]:
+        """A second step for the place of the held one: a copy is dropped; a different one means one of the
+        two is not the simulator's, and which cannot be told: the held step is dropped too."""
+        held = sim.held
+        assert held is not None
+        if held.same_as(taken):
+            raise self._reject("duplicate", f"step {taken.step} of episode {taken.episode_id} on {sim.name!r} "
+                                            "arrived twice")
+        self.rejected["conflict"] += 1
+        text = (f"two different steps {taken.step} of episode {taken.episode_id}: another node publishes on "
+                f"{sim.name or ''}/transition; the step is dropped")
+        if sim.phase is Phase.RUNNING and sim.episode_id == held.episode_id:
+            return self._abort(sim, "conflict", text)
+        sim.held = None      # the episode's last step: the episode is over, cut before it
+        self.agent.end_episode()
+        return [Warning("conflict", text, throttle=False)]
 
     def _reject(self, reason: str, text: str) -> RejectedTransition:
         self.rejected[reason] += 1
