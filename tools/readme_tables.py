@@ -20,11 +20,9 @@ def tables() -> dict[str, str]:
     from dac_kuka_sim import kuka_sim_node
     from dac_ros import (dac_learner_node, demo_recorder_node, device_teleop_node, keyboard_teleop_node,
                          synthetic_teleop_node, web_teleop_node)
-    from dac_ros.ros_params import Param, markdown_table
+    from dac_ros.ros_params import dataclass_params, markdown_table
 
-    sim = [Param(name, default, kuka_sim_node.DESCRIPTIONS[name])
-           for name, default in vars(kuka_sim_node.Parameters()).items()]
-    return {"kuka_sim": markdown_table(sim),
+    return {"kuka_sim": markdown_table(dataclass_params("", kuka_sim_node.Parameters())),
             "demo_recorder": markdown_table(demo_recorder_node.PARAMS),
             "synthetic_teleop": markdown_table(synthetic_teleop_node.PARAMS),
             "dac_learner": markdown_table(dac_learner_node.PARAMS),

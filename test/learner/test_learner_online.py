@@ -272,6 +272,17 @@ def test_two_different_steps_for_one_place_drop_the_held_step_and_abort_the_epis
     assert agent.env_steps == 0 and len(agent.replay) == 0        # neither copy was learned from
 
 
+def test_a_step_numbered_like_the_held_one_but_from_elsewhere_is_only_out_of_order():
+    learner, agent, cmd, args = started_learner()
+    learner.on_transition(**args, publishers=2)
+    for other in ({"observation": args["observation"] + 0.5}, {"action": np.clip(cmd.action + 0.3, -1, 1)}):
+        with pytest.raises(RejectedTransition) as caught:
+            learner.on_transition(**{**args, **other, "next_observation": args["next_observation"] + 1e-3},
+                                  publishers=2)
+        assert caught.value.reason == "step_order"
+    assert learner.aborted == {} and learner.sims["a"].held is not None   # no conflict: nothing aborted
+
+
 def test_an_exact_copy_of_the_held_step_is_refused_and_the_step_kept():
     learner, agent, cmd, args = started_learner()
     learner.on_transition(**args, publishers=2)

@@ -106,8 +106,12 @@ def test_bad_transitions_are_rejected_by_the_node_and_never_stored(node_process,
     ros_client.spin_for(0.5)
     rejected = {s.name: s.value for s in statuses[-1].statistics if s.name.startswith("rejected_")}
     expected = {f"rejected_{reason}" for reason in BAD_CASES.values()}
-    assert all(rejected.get(name, 0) > 0 for name in expected) and set(rejected) <= expected | {"rejected_unexpected"}, \
-        rejected
+    # Besides the bad messages' own reasons: "unexpected" (a bad message between episodes) and "step_order"
+    # (the flood can push one of the simulator's steps out of the queue while the learner writes a checkpoint;
+    # the command sent again then brings the step after it, which is out of order).
+    also = {"rejected_unexpected", "rejected_step_order"}
+    assert all(rejected.get(name, 0) > 0 for name in expected) and set(rejected) <= expected | also, rejected
+    assert "Exception in" not in learner.log() and "FATAL" not in learner.log()   # it finished, no error
     agent_state = torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=True)
     rows = agent_state["replay"]["data"].numpy()
     assert np.isfinite(rows).all()

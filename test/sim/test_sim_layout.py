@@ -127,11 +127,11 @@ def test_readme_defaults_table_matches_config():
 
 
 def test_params_yaml_lists_the_node_defaults():
-    from dac_kuka_sim.kuka_sim_node import DESCRIPTIONS, Parameters
+    from dac_kuka_sim.kuka_sim_node import Parameters
 
     params = yaml.safe_load((PACKAGE / "config" / "kuka_sim.yaml").read_text())["kuka_sim"]["ros__parameters"]
     assert params == dataclasses.asdict(Parameters())
-    assert set(DESCRIPTIONS) == set(params)
+    assert all(f.metadata["help"] for f in dataclasses.fields(Parameters))   # every parameter described
     config = SimConfig()
     for name in ("control_hz", "substeps", "max_step", "max_episode_steps"):
         assert params[name] == getattr(config, name)

@@ -54,7 +54,8 @@ from __future__ import annotations
 import signal
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -84,50 +85,40 @@ GOAL_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=Reli
 WARN_EVERY_S = 5.0
 
 
+def _param(default: Any, help: str) -> Any:  # noqa: A002 - "help" as in dac_ros.settings
+    """A parameter's default and description, in the field's metadata (the convention of
+    dac_ros.settings, written out here: this package depends on no other of the project's)."""
+    return field(default=default, metadata={"help": help})
+
+
 @dataclass(frozen=True)
 class Parameters:
-    """The node's parameters and their defaults (descriptions in DESCRIPTIONS), read once at start-up."""
+    """The node's parameters and their defaults (each with its description), read once at start-up."""
 
-    task: str = "KukaReach-v0"
-    mode: str = "lockstep"
-    seed: int = 0
-    control_hz: float = 10.0
-    substeps: int = 24
-    max_step: float = 0.03
-    max_episode_steps: int = 0
-    command_timeout: float = 0.1
-    auto_reset: bool = True
-    reject_ratio: float = 10.0
-    frame_id: str = "world"
-    publish_clock: bool = True
-    publish_images: bool = False
-    image_rate: float = 2.0
-    image_width: int = 320
-    image_height: int = 240
-    gui: bool = False
-
-
-DESCRIPTIONS = {
-    "task": f"Task: one of {', '.join(TASKS)}.",
-    "mode": "lockstep: one control step per received command (training); realtime: steps at control_hz "
-            "applying the latest command (teleoperation).",
-    "seed": "Seeds the generator that draws every episode's layout seed.",
-    "control_hz": "Control rate, Hz of simulated time (realtime mode: also of wall time).",
-    "substeps": "Physics steps per control step (physics dt = 1 / (control_hz * substeps); 1/240 s by default).",
-    "max_step": "Metres of tool displacement per control step for a unit action, per axis.",
-    "max_episode_steps": "Time limit in control steps; 0 = the task's default (Reach 50, PushNext 100).",
-    "command_timeout": "Realtime mode: a command older than this (s, wall time since receipt) counts as zero.",
-    "auto_reset": "Start the next episode as soon as one ends (else wait for reset_episode).",
-    "reject_ratio": "Reject commands with a component above this multiple of the maximum step.",
-    "frame_id": "World frame name: header frame of published poses; commands must use it (or leave it empty).",
-    "publish_clock": "Publish /clock (simulated time). With several simulators, keep it on for one only "
-                     "(or remap /clock per simulator).",
-    "publish_images": "Publish camera/image_raw (rgb8).",
-    "image_rate": "Camera images per second of simulated time.",
-    "image_width": "Camera image width, pixels.",
-    "image_height": "Camera image height, pixels.",
-    "gui": "Open pybullet's GUI (needs a display).",
-}
+    task: str = _param("KukaReach-v0", f"Task: one of {', '.join(TASKS)}.")
+    mode: str = _param("lockstep", "lockstep: one control step per received command (training); realtime: "
+                                   "steps at control_hz applying the latest command (teleoperation).")
+    seed: int = _param(0, "Seeds the generator that draws every episode's layout seed.")
+    control_hz: float = _param(10.0, "Control rate, Hz of simulated time (realtime mode: also of wall time).")
+    substeps: int = _param(24, "Physics steps per control step (physics dt = 1 / (control_hz * substeps); "
+                               "1/240 s by default).")
+    max_step: float = _param(0.03, "Metres of tool displacement per control step for a unit action, per axis.")
+    max_episode_steps: int = _param(0, "Time limit in control steps; 0 = the task's default (Reach 50, "
+                                       "PushNext 100).")
+    command_timeout: float = _param(0.1, "Realtime mode: a command older than this (s, wall time since "
+                                         "receipt) counts as zero.")
+    auto_reset: bool = _param(True, "Start the next episode as soon as one ends (else wait for reset_episode).")
+    reject_ratio: float = _param(10.0, "Reject commands with a component above this multiple of the maximum "
+                                       "step.")
+    frame_id: str = _param("world", "World frame name: header frame of published poses; commands must use it "
+                                    "(or leave it empty).")
+    publish_clock: bool = _param(True, "Publish /clock (simulated time). With several simulators, keep it on "
+                                       "for one only (or remap /clock per simulator).")
+    publish_images: bool = _param(False, "Publish camera/image_raw (rgb8).")
+    image_rate: float = _param(2.0, "Camera images per second of simulated time.")
+    image_width: int = _param(320, "Camera image width, pixels.")
+    image_height: int = _param(240, "Camera image height, pixels.")
+    gui: bool = _param(False, "Open pybullet's GUI (needs a display).")
 
 
 class KukaSimNode(Node):
@@ -181,9 +172,10 @@ class KukaSimNode(Node):
 
     def _declare_parameters(self) -> Parameters:
         values = {}
-        for name, default in vars(Parameters()).items():
+        for f in fields(Parameters):
+            name, default = f.name, f.default
             # Floats accept integers too (a YAML "control_hz: 20" is an integer).
-            descriptor = ParameterDescriptor(description=DESCRIPTIONS[name], read_only=True,
+            descriptor = ParameterDescriptor(description=f.metadata["help"], read_only=True,
                                              dynamic_typing=isinstance(default, float))
             value = self.declare_parameter(name, default, descriptor).value
             if isinstance(default, float):

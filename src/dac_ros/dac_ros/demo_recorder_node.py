@@ -41,7 +41,7 @@ from dac_kuka_sim.layout import LAYOUT_VERSION
 
 from dac_ros.bags import EpisodeBagWriter, TopicQos, next_episode_index
 from dac_ros.liveness import LivenessConfig, PeerGone
-from dac_ros.node_runner import KeyedThrottle, run_node
+from dac_ros.node_runner import KeyedThrottle, finish, run_node
 from dac_ros.recording import EpisodeRecording, Log, RecorderSettings, RequestReset
 from dac_ros.ros_params import dataclass_from_params, dataclass_params, declare_all
 from dac_ros.teleop import TeleopConfig, TeleopMapper, TickStatus
@@ -196,7 +196,8 @@ class DemoRecorder(Node):
             self.carry_out(self.rec.tick(time.monotonic(), self.reset_client.service_is_ready()))
         except PeerGone as gone:
             self.get_logger().error(f"{gone}; stopping")
-            raise SystemExit(1) from None
+            finish(self, 1)
+            return
         if self.rec.episode is None and not self.reset_client.service_is_ready():
             self.get_logger().info("waiting for the simulator's reset_episode service", throttle_duration_sec=5.0)
 
@@ -214,7 +215,7 @@ class DemoRecorder(Node):
         if self.rec.done() and self.s.exit_when_done:
             self.get_logger().info(f"recorded {self.rec.completed} episodes ({self.rec.successful} successful) "
                                    f"into {self.rec.session_dir}")
-            raise SystemExit(0)
+            finish(self, 0)
 
     def on_reset_done(self, future) -> None:
         if future is not self.reset_future:

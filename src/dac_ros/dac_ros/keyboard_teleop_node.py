@@ -40,7 +40,7 @@ from rclpy.node import Node
 from dac_ros.device_teleop_node import RELIABLE, PoseStream, RecorderServices
 from dac_ros.devices import (HELP, KeyboardConfig, KeyboardState, PoseIntegrator, RecorderStatus, StreamConfig,
                              split_keys, status_line)
-from dac_ros.node_runner import run_node
+from dac_ros.node_runner import finish, run_node
 from dac_ros.ros_params import dataclass_from_params, dataclass_params, declare_all
 
 PARAMS = dataclass_params(StreamConfig.PREFIX, StreamConfig()) + dataclass_params(KeyboardConfig.PREFIX, KeyboardConfig())
@@ -136,7 +136,8 @@ class KeyboardTeleop(Node):
             for key in split_keys(text):
                 action = self.keys.press(key, arrived)
                 if action == "quit":
-                    raise SystemExit(0)
+                    finish(self, 0)
+                    return
                 if action is not None:
                     self.recorder.call(action)
             self.command(arrived)

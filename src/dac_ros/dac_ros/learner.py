@@ -35,8 +35,9 @@ started in the same namespace) can send a step that continues the episode exactl
 that no check can tell from the simulator's own. The caller says how many publishers the
 topic had when a step arrived; with more than one, the step is *held*: it enters the
 replay buffer only once the simulator's next step continues it (or, for an episode's
-last step, once the next reset is answered). Two different steps for the same place
-are a conflict: the held one is dropped and the episode aborted. With one publisher,
+last step, once the next reset is answered). Two steps from the same place (episode,
+step number, observation and action) with different outcomes are a conflict: the
+held one is dropped and the episode aborted. With one publisher,
 steps are stored at once, exactly as in-process.
 """
 from __future__ import annotations
@@ -134,9 +135,14 @@ class _Step:
     reward: float
     cut: bool = False          # the learner ends the episode after it (step budget, max_steps_per_episode)
 
-    def same_as(self, other: "_Step") -> bool:
-        return (np.array_equal(self.obs, other.obs) and np.array_equal(self.act, other.act)
-                and np.array_equal(self.next_obs, other.next_obs) and self.terminated == other.terminated
+    def same_place(self, other: "_Step") -> bool:
+        """Both claim to be the same step: its episode and number, taken from the same observation with
+        the same action (a step that differs there is merely out of order, and refused as such)."""
+        return ((self.episode_id, self.step) == (other.episode_id, other.step)
+                and np.array_equal(self.obs, other.obs) and np.array_equal(self.act, other.act))
+
+    def same_outcome(self, other: "_Step") -> bool:
+        return (np.array_equal(self.next_obs, other.next_obs) and self.terminated == other.terminated
                 and self.truncated == other.truncated and self.reward == other.reward)
 
 
@@ -318,7 +324,7 @@ class OnlineLearner:
             raise self._reject(error.reason, f"{sim_name or '/'}: {error}") from None
         sim.heard_at = self.now
         taken = _Step(int(episode_id), int(step), obs, act, next_obs, bool(terminated), bool(truncated), float(reward))
-        if sim.held is not None and (taken.episode_id, taken.step) == (sim.held.episode_id, sim.held.step):
+        if sim.held is not None and sim.held.same_place(taken):
             return self._second_claim(sim, taken)
         if sim.phase is not Phase.RUNNING:
             raise self._reject("unexpected", f"transition of episode {episode_id} on {sim_name!r}, which is not "
@@ -370,11 +376,11 @@ class OnlineLearner:
             self.agent.end_episode()   # cut by the budget (or a simulator without a time limit)
 
     def _second_claim(self, sim: _Sim, taken: _Step) -> list[Output]:
-        """A second step for the place of the held one: a copy is dropped; a different one means one of the
-        two is not the simulator's, and which cannot be told: the held step is dropped too."""
+        """A second step for the place of the held one: a copy is dropped; a different outcome means one of
+        the two is not the simulator's, and which cannot be told: the held step is dropped too."""
         held = sim.held
         assert held is not None
-        if held.same_as(taken):
+        if held.same_outcome(taken):
             raise self._reject("duplicate", f"step {taken.step} of episode {taken.episode_id} on {sim.name!r} "
                                             "arrived twice")
         self.rejected["conflict"] += 1
@@ -385,6 +391,11 @@ class OnlineLearner:
         sim.held = None      # the episode's last step: the episode is over, cut before it
         self.agent.end_episode()
         return [Warning("conflict", text, throttle=False)]
+
+    def counts(self) -> dict[str, int]:
+        """What was refused and aborted so far, as ``rejected_<reason>`` and ``aborted_<reason>``."""
+        return {**{f"rejected_{k}": v for k, v in self.rejected.items()},
+                **{f"aborted_{k}": v for k, v in self.aborted.items()}}
 
     def _reject(self, reason: str, text: str) -> RejectedTransition:
         self.rejected[reason] += 1

@@ -4,8 +4,9 @@
   ask for a clean stop: the callback running at that moment finishes, then ``on_stop``
   runs (e.g. save a checkpoint) and the process exits 0. A second signal during that
   stop is ignored, so a checkpoint is never cut in half.
-- A node that finished its job raises ``SystemExit(code)`` from a callback: that code
-  is the exit status.
+- A node that finished its job calls :func:`finish` from a callback: once that callback
+  returns, the process exits with the status given (the node's ``on_exit`` runs, not
+  ``on_stop``).
 - User errors while the node is built (a bad parameter, a missing or corrupt file, an
   unwritable folder) end it with one line on stderr, ``<node>: error: <what and where>``, and exit 1;
   set ``DAC_ROS_DEBUG=1`` for the traceback (dac_ros.exits).
@@ -28,11 +29,17 @@ N = TypeVar("N", bound=Node)
 SPIN_PERIOD_S = 0.05
 
 
+def finish(node: Node, status: int) -> None:
+    """End ``node`` with exit status ``status`` once the callback running now returns. (A callback
+    that raised SystemExit would end it too, but the EventsExecutor reports that as a FATAL error.)"""
+    node.exit_status = int(status)
+
+
 def run_node(make_node: Callable[[], N], args: list[str] | None = None,
              on_stop: Callable[[N], None] | None = None, on_exit: Callable[[N], None] | None = None,
              program: str | None = None, events_executor: bool = False) -> None:
-    """Build the node and spin it until SIGINT/SIGTERM, an external shutdown, or ``SystemExit`` from
-    a callback. ``on_stop`` runs on a signal or shutdown only (e.g. save a checkpoint), ``on_exit``
+    """Build the node and spin it until SIGINT/SIGTERM, an external shutdown, or :func:`finish` (or
+    ``SystemExit``) from a callback. ``on_stop`` runs on a signal or shutdown only (e.g. save a checkpoint), ``on_exit``
     always, before the node is destroyed. Exits the process with the resulting status.
 
     ``events_executor``: spin with rclpy's EventsExecutor (each message, timer and answer an event
@@ -54,9 +61,11 @@ def run_node(make_node: Callable[[], N], args: list[str] | None = None,
         else:
             executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while stop.signal is None and rclpy.ok():
+        while stop.signal is None and rclpy.ok() and getattr(node, "exit_status", None) is None:
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
-        if on_stop is not None:
+        if getattr(node, "exit_status", None) is not None:
+            status = node.exit_status
+        elif on_stop is not None:
             on_stop(node)
     except ExternalShutdownException:
         if on_stop is not None:

@@ -1,0 +1,82 @@
+"""What a dac_learner run starts from (dac_ros.learner_setup), without ROS: its settings read from
+parameter values, its run directory resumed or created, its live demonstrations."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dac_ros.core.agent import DACAgent
+from dac_ros.core.config import AgentConfig, TD3Config, variant
+from dac_ros.learner_setup import LearnerPlan, LiveDemonstrations, open_training
+from dac_ros.ros_params import ParameterError
+from dac_ros.transitions import Rejected, StepCheck
+
+CHECK = StepCheck.for_task("KukaReach-v0", 42, 3, "world")
+LOW, HIGH = CHECK.bounds
+MID = ((LOW + HIGH) / 2).astype(np.float32)
+
+
+def agent_without_demos() -> DACAgent:
+    cfg = variant("dac", AgentConfig(td3=TD3Config(actor_hidden=(8,), critic_hidden=(8,))))
+    return DACAgent(42, 3, cfg, None, seed=0)
+
+
+def send_episode(live: LiveDemonstrations, agent, episode_id: int, length: int = 3):
+    lines = []
+    for step in range(length):
+        lines.append(live.add(agent, episode_id, step, MID, np.zeros(3), MID, step == length - 1, False, 0.0,
+                              frame="world"))
+    return lines
+
+
+def test_live_demonstrations_wait_for_the_wanted_number_then_arrive_one_by_one():
+    agent, live = agent_without_demos(), LiveDemonstrations(CHECK, wanted=2)
+    assert send_episode(live, agent, 7)[-1] == "live demonstration 1/2: 3 steps"
+    assert agent.expert is None                                    # held: training has no expert buffer yet
+    assert send_episode(live, agent, 8)[-1] == "live demonstration 2/2: 3 steps"
+    assert agent.expert is not None
+    before = len(agent.expert)
+    assert send_episode(live, agent, 9)[:-1] == [None, None]       # nothing to say until an episode completes
+    assert len(agent.expert) > before
+
+
+def test_a_bad_live_demonstration_step_is_refused_and_counted():
+    agent, live = agent_without_demos(), LiveDemonstrations(CHECK, wanted=1)
+    with pytest.raises(Rejected):
+        live.add(agent, 1, 0, MID, np.array([np.nan, 0, 0]), MID, True, False, 0.0, frame="world")
+    with pytest.raises(Rejected):
+        live.add(agent, 2, 0, MID, np.zeros(7), MID, True, False, 0.0, frame="world")
+    assert live.rejected == {"non_finite": 1, "shape": 1} and agent.expert is None
+
+
+def plan(tmp_path, **values) -> LearnerPlan:
+    return LearnerPlan.from_values({"run_dir": str(tmp_path / "run"), "scripted_demos": 2,
+                                    "agent.td3.actor_hidden": [8], "agent.td3.critic_hidden": [8], **values})
+
+
+def test_the_plan_reads_every_setting_from_the_parameter_values_and_names_a_bad_one(tmp_path):
+    p = plan(tmp_path, seed=3, sim_namespaces=["/s0/", "/s1"], frame_id="map", **{"agent.td3.gamma": 0.9})
+    assert p.sims == ["/s0", "/s1"] and p.check.frame_id == "map" and p.agent.td3.gamma == 0.9
+    assert p.loop.train_seed != plan(tmp_path).loop.train_seed       # the training seeds follow the seed
+    assert p.record()["agent"]["td3"]["gamma"] == 0.9
+    with pytest.raises(ParameterError, match="agent.td3.gamma"):
+        plan(tmp_path, **{"agent.td3.gamma": 2.0})
+
+
+def test_a_run_directory_is_created_once_ready_and_resumed_with_its_agent(tmp_path):
+    p, said = plan(tmp_path), []
+    agent, run, learner = open_training(p, said.append)
+    assert len(said) == 1 and said[0].startswith("2 demonstrations, ") and run.path.is_dir()
+    agent.env_steps = 123
+    run.save(agent)
+    resumed, _, _ = open_training(plan(tmp_path, seed=99), said.append)   # the checkpoint's agent, not a new one
+    assert resumed.env_steps == 123 and resumed.seed == agent.seed
+    assert said[-1].startswith("resuming ")
+
+
+def test_no_run_directory_is_left_when_the_demonstrations_are_missing(tmp_path):
+    with pytest.raises(ParameterError, match="needs demonstrations"):
+        open_training(plan(tmp_path, scripted_demos=0), print)
+    with pytest.raises(ValueError, match="no rosbag2 bag there"):
+        open_training(plan(tmp_path, scripted_demos=0, demos=[str(tmp_path / "nothing")]), print)
+    assert not (tmp_path / "run").exists()
