@@ -1379,8 +1379,11 @@ def render(r: dict[str, Any], args, command: str) -> tuple[str, dict[str, bool]]
         f"**Probes** ({args.probes} per class, one per live episode, sent right after one of the simulator's steps, "
         f"at step 3 or later; what the node did is read from its log or counters {PROBE_WAIT_S:g} s later). "
         "`forged` continues the live episode exactly with a plausible next "
-        "observation: the valid-looking class, which no check can tell from the simulator's step; whichever "
-        "arrives first is taken. Summaries with the live id and broken values go to the recorder.\n\n"
+        "observation: the valid-looking class, which no check of the message can tell from the simulator's "
+        "step. The recorder takes whichever arrives first and aborts the episode when the simulator's steps "
+        "no longer continue it; the learner, seeing a second publisher on the topic, holds the step until the "
+        "simulator's next step continues it, and drops it when the simulator's own step for the same place "
+        "arrives with another outcome. Summaries with the live id and broken values go to the recorder.\n\n"
         + markdown_table(["node", "class", "sent", "what the node did (probes)", "found afterwards"],
                          [["demo_recorder", k, v["sent"], outcomes_text(v["outcomes"]),
                            f"{sum(1 for leak in rec['leaks'] if f'flood {k} message' in leak['why'])} in saved bags"]

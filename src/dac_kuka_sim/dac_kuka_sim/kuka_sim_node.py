@@ -22,12 +22,14 @@ Published (reliable)
     ``ee_pose`` (geometry_msgs/PoseStamped): the tool point and orientation.
     ``block_poses`` (geometry_msgs/PoseArray): the blocks, index order (red, green, blue).
     ``joint_states`` (sensor_msgs/JointState): the 7 IIWA joints.
+    ``scene_markers`` (visualization_msgs/MarkerArray): the arm's link meshes, the
+    blocks, the goal in words and the tool point, for RViz2 / Foxglove (dac_kuka_sim.markers).
     ``/clock`` (rosgraph_msgs/Clock): simulated time (control steps x control period);
     absolute, so with several simulators set ``publish_clock`` false on all but one
     (or remap ``/clock``).
     ``camera/image_raw`` (sensor_msgs/Image, rgb8): only with ``publish_images``,
     at ``image_rate`` Hz of simulated time.
-    The pose, joint, clock and image topics are only built and sent while they
+    The pose, joint, marker, clock and image topics are only built and sent while they
     have subscribers; transitions and summaries always are.
 Served
     ``reset_episode`` (dac_msgs/srv/ResetEpisode): end the episode, start a new
@@ -71,9 +73,10 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Image, JointState
+from visualization_msgs.msg import MarkerArray
 
-from . import conversions
-from .episode_goal import goal_message
+from . import conversions, markers
+from .episode_goal import describe, goal_message
 from .env import KukaBlockEnv
 from .layout import BLOCK_COLOURS, TASKS
 from .scene import JOINT_NAMES
@@ -157,6 +160,7 @@ class KukaSimNode(Node):
         self.pub_ee = self.create_publisher(PoseStamped, "ee_pose", reliable)
         self.pub_blocks = self.create_publisher(PoseArray, "block_poses", reliable)
         self.pub_joints = self.create_publisher(JointState, "joint_states", reliable)
+        self.pub_markers = self.create_publisher(MarkerArray, "scene_markers", reliable)
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", reliable) if p.publish_clock else None
         self.pub_image = self.create_publisher(Image, "camera/image_raw", QoSProfile(
             depth=2, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)) \
@@ -305,6 +309,11 @@ class KukaSimNode(Node):
             self.pub_blocks.publish(conversions.pose_array(t, frame, *scene.block_poses()))
         if self.pub_joints.get_subscription_count():
             self.pub_joints.publish(conversions.joint_state(t, JOINT_NAMES, *scene.joint_states()))
+        if self.pub_markers.get_subscription_count():
+            goal = self.env.goal
+            self.pub_markers.publish(markers.scene_markers(
+                t, frame, scene.arm_link_frames(), *scene.block_poses(), scene.tool_pose()[0], goal.target,
+                goal.next_to, describe(self.env.task, goal)))
         if self.pub_clock is not None and self.pub_clock.get_subscription_count():
             self.pub_clock.publish(conversions.clock(t))
         if self.pub_image is not None and t >= self._next_image_time:

@@ -26,6 +26,8 @@ from __future__ import annotations
 import math
 import os
 
+from pathlib import Path
+
 import numpy as np
 import pybullet as p
 import pybullet_data
@@ -67,6 +69,16 @@ def rot6(quaternion) -> np.ndarray:
     return np.array((m[0], m[3], m[6], m[1], m[4], m[7]))
 
 
+def _link_meshes(body: int, client: int) -> list[str]:
+    """The absolute path of each visual mesh of ``body`` (base first), as STL where the URDF's
+    folder has one (every viewer reads STL)."""
+    meshes = []
+    for shape in sorted(p.getVisualShapeData(body, physicsClientId=client), key=lambda v: v[1]):
+        path = Path(shape[4].decode())
+        meshes.append(str(path.with_suffix(".stl") if path.with_suffix(".stl").exists() else path))
+    return meshes
+
+
 class KukaScene:
     """Owns one pybullet physics client with the arm, the table and the blocks."""
 
@@ -95,6 +107,7 @@ class KukaScene:
             self.joint_lower = np.array([info[8] for info in infos])
             self.joint_upper = np.array([info[9] for info in infos])
             self._joint_indices = list(range(self.num_joints))
+            self.link_meshes = _link_meshes(self.kuka, c)
             self.blocks = []
             for i in range(NUM_BLOCKS):
                 block = p.loadURDF("cube_small.urdf", [0.5, 0.2 * (i - 1), BLOCK_HALF_SIZE], physicsClientId=c)
@@ -194,6 +207,16 @@ class KukaScene:
         """``(NUM_BLOCKS, 3)`` block centres and their xyzw orientations."""
         poses = [p.getBasePositionAndOrientation(b, physicsClientId=self.client) for b in self.blocks]
         return np.array([pose[0] for pose in poses]), [pose[1] for pose in poses]
+
+    def arm_link_frames(self) -> list[tuple[str, tuple, tuple]]:
+        """``(mesh path, position, xyzw quaternion)`` of the base and each link, world frame: where each
+        link's visual mesh is drawn (the URDF's visual origins are its link frames)."""
+        c = self.client
+        frames = [(self.link_meshes[0], *p.getBasePositionAndOrientation(self.kuka, physicsClientId=c))]
+        for link, mesh in enumerate(self.link_meshes[1:]):
+            state = p.getLinkState(self.kuka, link, computeForwardKinematics=True, physicsClientId=c)
+            frames.append((mesh, state[4], state[5]))
+        return frames
 
     def joint_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Joint positions (rad), velocities (rad/s) and applied motor torques (N m)."""
