@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 import time
 
 import numpy as np
@@ -57,9 +58,9 @@ BAD_CASES = {"short_observation": "shape", "nan_action": "non_finite", "unknown_
 
 
 def test_bad_transitions_are_rejected_by_the_node_and_never_stored(node_process, ros_client, tmp_path):
-    """Bad messages flooding the transition topic of a running learner: warned about, counted by reason,
-    never stored, and training goes on to its budget. (Each rejection reason on its own: test_learner_online
-    and test_faults_step_check.)"""
+    """Bad messages flooding one simulator's transition topic while the learner drives two over DDS: warned
+    about, counted by reason, never stored, and training goes on to its budget with both simulators. (Each
+    rejection reason on its own: test_learner_online and test_faults_step_check.)"""
     import torch
     from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 
@@ -71,7 +72,7 @@ def test_bad_transitions_are_rejected_by_the_node_and_never_stored(node_process,
     ros_client.node.create_subscription(TrainingStatus, "/training_status", statuses.append, QoSProfile(
         depth=10, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
     # The learner first, alone: it waits for the simulator, so the bad messages surely meet it running.
-    learner = node_process("dac_ros", "dac_learner", "--ros-args", "-p", "sim_namespaces:=['/s0']",
+    learner = node_process("dac_ros", "dac_learner", "--ros-args", "-p", "sim_namespaces:=['/s0', '/s1']",
                            "-p", f"run_dir:={run_dir}", "-p", "scripted_demos:=2", "-p", "total_steps:=400",
                            "-p", "eval_episodes:=1", "-p", "eval_every:=400", "-p", "dense_eval_until:=0",
                            "-p", "checkpoint_every:=400")
@@ -97,7 +98,8 @@ def test_bad_transitions_are_rejected_by_the_node_and_never_stored(node_process,
     assert ros_client.spin_until(lambda: pub.get_subscription_count() > 0, timeout=60), learner.log()[-3000:]
     for _ in range(20):
         publish_all()
-    node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", "__ns:=/s0")
+    sims = [node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-p",
+                         f"publish_clock:={ns == '/s0'}", "-r", f"__ns:={ns}") for ns in ("/s0", "/s1")]
     deadline = time.monotonic() + 300
     while learner.alive() and time.monotonic() < deadline:
         publish_all()
@@ -119,6 +121,12 @@ def test_bad_transitions_are_rejected_by_the_node_and_never_stored(node_process,
     assert not np.any(np.all(rows[:, :41] == marker[:41], axis=1)), "a bad transition reached the replay buffer"
     assert not np.any(np.abs(rows[:, dim + 3:2 * dim + 3]) > 1e5), "an absurd observation reached the replay buffer"
     assert agent_state["counters"]["env_steps"] == 400
+    # Both simulators trained: each says how many steps it took as it stops.
+    steps = []
+    for sim in sims:
+        assert sim.stop() == 0, sim.log()[-3000:]
+        steps += [int(n) for n in re.findall(r"stopping after (\d+) steps", sim.log())]
+    assert len(steps) == 2 and min(steps) > 50 and sum(steps) >= 400, steps
 
 
 def test_agent_settings_are_node_parameters(node_process, tmp_path):
