@@ -52,13 +52,13 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT / "tools"))
 import node_processes  # noqa: E402
+from bench_dac_kuka import _first_reaching  # noqa: E402
+from bench_web_latency import open_page  # noqa: E402
 from report import markdown_table, write_section  # noqa: E402
 
 TASK = "KukaReach-v0"
 AIM_ABOVE = 0.02
 AXIS_KEYS = (("i", ","), ("j", "l"), ("t", "b"))      # +x/-x, +y/-y, +z/-z (keyboard_teleop's keys)
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-CHROMEDRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
 PLOT = HERE / "plots" / "teleop_demos.png"
 
 
@@ -220,20 +220,6 @@ class MousePerson:
         self.pressed, self.offset = False, np.zeros(2)
 
 
-def open_page(url: str):
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
-    for argument in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-                     "--window-size=1100,800"):
-        options.add_argument(argument)
-    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
-    driver.get(url)
-    return driver
-
-
 # ------------------------------------------------------------------------------------------ recording
 
 def record(kind: str, args, work: Path, seed: int) -> dict[str, Any]:
@@ -351,13 +337,6 @@ def learn(job: tuple[str, str, str, int, dict]) -> dict[str, Any]:
             "x_key": out["x_key"], "wall_s": time.monotonic() - started}
 
 
-def first_reaching(evals: list[dict], x_key: str, threshold: float = 0.9) -> int | None:
-    for row in evals:
-        if row["success_rate"] >= threshold:
-            return int(row.get(x_key, row.get("env_steps", 0)))
-    return None
-
-
 # ------------------------------------------------------------------------------------------ the report
 
 def report(rec: dict[str, dict], runs: list[dict], args, minutes: float) -> None:
@@ -374,7 +353,7 @@ def report(rec: dict[str, dict], runs: list[dict], args, minutes: float) -> None
             rs = sorted((r for r in runs if r["kind"] == kind and r["algo"] == algo), key=lambda r: r["seed"])
             if not rs:
                 continue
-            reach = [first_reaching(r["evals"], r["x_key"]) for r in rs]
+            reach = [_first_reaching(r) for r in rs]
             learn_rows.append([kind, algo, rs[0]["demos"], ", ".join(str(r["seed"]) for r in rs),
                                ", ".join("never" if x is None else str(x) for x in reach),
                                ", ".join(f"{r['evals'][-1]['success_rate']:.2f}" for r in rs),

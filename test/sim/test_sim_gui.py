@@ -2,6 +2,7 @@
 .ci/run installs), a screenshot of the display shows the scene, and the arm moves in it."""
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import time
@@ -19,11 +20,11 @@ SCREEN = (1024, 768)     # pybullet's window is 1024 x 768
 @pytest.fixture
 def display(tmp_path):
     """A virtual X display of its own (-displayfd: Xvfb picks a free number and says which)."""
-    read, write = subprocess.os.pipe()
+    read, write = os.pipe()
     xvfb = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", f"{SCREEN[0]}x{SCREEN[1]}x24",
                              "-nolisten", "tcp"], pass_fds=(write,), stderr=subprocess.DEVNULL)
-    subprocess.os.close(write)
-    with subprocess.os.fdopen(read) as answer:
+    os.close(write)
+    with os.fdopen(read) as answer:
         number = answer.readline().strip()
     assert number, "Xvfb did not start"
     yield f":{number}"

@@ -30,7 +30,7 @@ import gymnasium as gym
 import numpy as np
 
 from .config import SimConfig
-from .layout import REACH
+from .layout import ACTION_DIM, REACH
 from .scene import KukaScene, rot6
 from .tasks import Goal, make_task
 
@@ -54,7 +54,7 @@ class KukaBlockEnv(gym.Env):
         self.substeps: int = int(self.config.substeps)
         self.max_episode_steps: int = self.config.episode_limit(task)
         self.metadata = dict(self.metadata, render_fps=self.control_hz)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
         low, high = self.layout.bounds()
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.scene = KukaScene(self.config)

@@ -303,17 +303,19 @@ class KukaSimNode(Node):
         """Publish the state topics that have subscribers (building unheard messages costs a tenth of a step)."""
         t, frame = self._sim_time, self.params.frame_id
         scene = self.env.scene
-        if self.pub_ee.get_subscription_count():
-            self.pub_ee.publish(conversions.pose_stamped(t, frame, *scene.tool_pose()))
-        if self.pub_blocks.get_subscription_count():
-            self.pub_blocks.publish(conversions.pose_array(t, frame, *scene.block_poses()))
+        want_markers = self.pub_markers.get_subscription_count() > 0
+        tool = scene.tool_pose() if want_markers or self.pub_ee.get_subscription_count() else None
+        blocks = scene.block_poses() if want_markers or self.pub_blocks.get_subscription_count() else None
+        if tool is not None and self.pub_ee.get_subscription_count():
+            self.pub_ee.publish(conversions.pose_stamped(t, frame, *tool))
+        if blocks is not None and self.pub_blocks.get_subscription_count():
+            self.pub_blocks.publish(conversions.pose_array(t, frame, *blocks))
         if self.pub_joints.get_subscription_count():
             self.pub_joints.publish(conversions.joint_state(t, JOINT_NAMES, *scene.joint_states()))
-        if self.pub_markers.get_subscription_count():
+        if want_markers:
             goal = self.env.goal
-            self.pub_markers.publish(markers.scene_markers(
-                t, frame, scene.arm_link_frames(), *scene.block_poses(), scene.tool_pose()[0], goal.target,
-                goal.next_to, describe(self.env.task, goal)))
+            self.pub_markers.publish(markers.scene_markers(t, frame, scene.arm_link_frames(), *blocks, tool[0],
+                                                           goal.target, goal.next_to, describe(self.env.task, goal)))
         if self.pub_clock is not None and self.pub_clock.get_subscription_count():
             self.pub_clock.publish(conversions.clock(t))
         if self.pub_image is not None and t >= self._next_image_time:

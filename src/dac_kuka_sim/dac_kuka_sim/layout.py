@@ -97,6 +97,8 @@ GOAL_POSITION_SCALE = 0.1
 FINE_POSITION_SCALE = 0.02
 #: Number of blocks in the scene.
 NUM_BLOCKS = 3
+#: The action: the tool's displacement along x, y and z, each in [-1, 1] (x max_step metres).
+ACTION_DIM = 3
 #: Block colours, in block index order (the one-hot index of a block).
 BLOCK_COLOURS = ("red", "green", "blue")
 #: PushNext: distance behind the block's centre, along the push, where the tool point starts pushing.

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import os
-
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -75,7 +75,8 @@ def _link_meshes(body: int, client: int) -> list[str]:
     meshes = []
     for shape in sorted(p.getVisualShapeData(body, physicsClientId=client), key=lambda v: v[1]):
         path = Path(shape[4].decode())
-        meshes.append(str(path.with_suffix(".stl") if path.with_suffix(".stl").exists() else path))
+        stl = path.with_suffix(".stl")
+        meshes.append(str(stl if stl.exists() else path))
     return meshes
 
 
@@ -107,7 +108,6 @@ class KukaScene:
             self.joint_lower = np.array([info[8] for info in infos])
             self.joint_upper = np.array([info[9] for info in infos])
             self._joint_indices = list(range(self.num_joints))
-            self.link_meshes = _link_meshes(self.kuka, c)
             self.blocks = []
             for i in range(NUM_BLOCKS):
                 block = p.loadURDF("cube_small.urdf", [0.5, 0.2 * (i - 1), BLOCK_HALF_SIZE], physicsClientId=c)
@@ -207,6 +207,11 @@ class KukaScene:
         """``(NUM_BLOCKS, 3)`` block centres and their xyzw orientations."""
         poses = [p.getBasePositionAndOrientation(b, physicsClientId=self.client) for b in self.blocks]
         return np.array([pose[0] for pose in poses]), [pose[1] for pose in poses]
+
+    @cached_property
+    def link_meshes(self) -> list[str]:
+        """The arm's visual mesh files, base first (looked up once, when first drawn)."""
+        return _link_meshes(self.kuka, self.client)
 
     def arm_link_frames(self) -> list[tuple[str, tuple, tuple]]:
         """``(mesh path, position, xyzw quaternion)`` of the base and each link, world frame: where each

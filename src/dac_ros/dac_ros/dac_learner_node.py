@@ -76,13 +76,17 @@ class DacLearner(Node):
         from std_srvs.srv import SetBool
 
         self._twist, self._reset_type, self._status_type = TwistStamped, ResetEpisode, TrainingStatus
+        import torch
+
+        torch.set_num_threads(1)
         self.plan = LearnerPlan.from_values(declare_all(self, PARAMS))
         self.s, self.sims = self.plan.settings, self.plan.sims
         self.pubs, self.reset_clients, self.pending_resets = {}, {}, {}
+        self.transition_topics = {ns: f"{ns}/transition" for ns in self.sims}
         for ns in self.sims:
             self.pubs[ns] = self.create_publisher(TwistStamped, f"{ns}/delta_twist_cmds", RELIABLE)
             self.reset_clients[ns] = self.create_client(ResetEpisode, f"{ns}/reset_episode")
-            self.create_subscription(Transition, f"{ns}/transition",
+            self.create_subscription(Transition, self.transition_topics[ns],
                                      lambda msg, ns=ns: self.on_transition(ns, msg), TRANSITIONS)
         self.create_subscription(Transition, "demonstrations", self.on_demonstration, TRANSITIONS)
         self.status_pub = self.create_publisher(TrainingStatus, "training_status", LATCHED)
@@ -135,7 +139,7 @@ class DacLearner(Node):
             self.dispatch(self.learner.on_transition(
                 sim, int(msg.episode_id), int(msg.step), msg.observation, msg.action, msg.next_observation,
                 bool(msg.terminated), bool(msg.truncated), float(msg.reward), frame=msg.header.frame_id,
-                publishers=self.count_publishers(f"{sim}/transition")))
+                publishers=self.count_publishers(self.transition_topics[sim])))
         except Rejected as error:
             self.log("warning", f"reject-{error.reason}", f"rejected a transition: {error}")
 

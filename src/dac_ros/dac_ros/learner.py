@@ -282,9 +282,7 @@ class OnlineLearner:
         sim.heard_at = self.now
         if sim.phase is not Phase.RESETTING:
             return []
-        if sim.held is not None:   # the episode's last step: nothing contradicted it in a round trip
-            self._store(sim.held)
-            sim.held = None
+        self._release_held(sim)   # the episode's last step: nothing contradicted it in a round trip
         if not success:
             return self._reset(sim, sim.seed, sim.evaluation)  # ask again; the node logs why it failed
         try:
@@ -345,9 +343,7 @@ class OnlineLearner:
         if asked is not None and not np.allclose(act, asked, atol=ACTION_TOLERANCE):
             raise self._reject("action_mismatch", f"step {step} on {sim_name!r} applied {act.tolist()}, not the "
                                                   f"command {asked.tolist()}")
-        if sim.held is not None:   # this step continues the held one: that one was the simulator's
-            self._store(sim.held)
-            sim.held = None
+        self._release_held(sim)   # this step continues the held one: that one was the simulator's
         sim.step += 1
         sim.episode_return += float(reward)
         ended = bool(terminated or truncated)
@@ -369,6 +365,12 @@ class OnlineLearner:
         if sim.evaluation:
             self.eval_results.append((bool(terminated), sim.episode_return, sim.step))
         return self._next_episode(sim)
+
+    def _release_held(self, sim: _Sim) -> None:
+        """Store ``sim``'s held step, if any: it is confirmed."""
+        if sim.held is not None:
+            self._store(sim.held)
+            sim.held = None
 
     def _store(self, step: _Step) -> None:
         self.agent.observe(step.obs, step.act, step.next_obs, step.terminated, step.truncated, reward=step.reward)

@@ -27,8 +27,6 @@ from dac_ros.settings import problems
 from dac_ros.tasks import train_seed
 from dac_ros.transitions import EpisodeAssembler, StepCheck, TransitionRules
 
-#: Actions are tool displacements along x, y, z.
-ACT_DIM = 3
 
 
 def demonstrations(s: LearnerSettings) -> list:
@@ -143,7 +141,7 @@ class LearnerPlan:
     def from_values(cls, values: dict[str, Any]) -> "LearnerPlan":
         """From the node's parameter values (names as ``dataclass_params`` made them); raises
         ParameterError naming the first bad one."""
-        from dac_kuka_sim.layout import observation_layout
+        from dac_kuka_sim.layout import ACTION_DIM, observation_layout
 
         s: LearnerSettings = dataclass_from_params(LearnerSettings(), "", values)
         loop = dataclass_from_params(LOOP_DEFAULTS, "", values)
@@ -153,7 +151,7 @@ class LearnerPlan:
         if bad:
             raise ParameterError(f"parameter {bad[0]}")
         rules = dataclass_from_params(TransitionRules(), "", values)
-        check = StepCheck.for_task(s.task, observation_layout(s.task).dim, ACT_DIM, rules.frame_id)
+        check = StepCheck.for_task(s.task, observation_layout(s.task).dim, ACTION_DIM, rules.frame_id)
         return cls(s, loop, dataclass_from_params(LivenessConfig(), "", values), agent, check,
                    [ns.rstrip("/") for ns in s.sim_namespaces])
 

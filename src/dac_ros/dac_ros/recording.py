@@ -45,7 +45,6 @@ TRANSITION_TYPE = "dac_msgs/msg/Transition"
 SUMMARY_TYPE = "dac_msgs/msg/EpisodeSummary"
 SUMMARY_WAIT_S = 1.0
 MAX_HELD = 1000
-ACT_DIM = 3
 
 
 def _topic_name(value: str) -> str | None:
@@ -209,7 +208,9 @@ class EpisodeRecording:
         obs = np.asarray(observation, dtype=np.float32).reshape(-1)
         if obs.size == 0 or not np.all(np.isfinite(obs)):
             return [Log("error", "reset", "reset_episode answered with an empty or non-finite observation")]
-        check = StepCheck.for_task(self.s.task, obs.size, ACT_DIM, self.rules.frame_id)
+        from dac_kuka_sim.layout import ACTION_DIM
+
+        check = StepCheck.for_task(self.s.task, obs.size, ACTION_DIM, self.rules.frame_id)
         try:
             check.check_observation(obs, "reset_episode's observation")
         except Rejected as error:
