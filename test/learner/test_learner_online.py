@@ -79,8 +79,8 @@ def test_one_simulator_without_lag_learns_exactly_like_the_in_process_trainer(sc
     probes = np.random.default_rng(0).uniform(-1, 1, size=(20, PointReach.obs_dim)).astype(np.float32)
     for probe in probes:
         np.testing.assert_array_equal(learner.agent.act(probe, explore=False), reference_agent.act(probe, explore=False))
-    assert [r["env_steps"] for r in learner.evaluations] == [r["env_steps"] for r in reference]
-    for ours, theirs in zip(learner.evaluations, reference):
+    assert [r["env_steps"] for r in learner.evaluation.rows] == [r["env_steps"] for r in reference]
+    for ours, theirs in zip(learner.evaluation.rows, reference):
         assert ours["success_rate"] == theirs["success_rate"]
         assert ours["mean_return"] == pytest.approx(theirs["mean_return"])
 
@@ -97,7 +97,7 @@ def test_several_simulators_share_one_buffer_and_respect_the_budget_and_seeds():
     assert train_seeds == list(range(LOOP.train_seed, LOOP.train_seed + len(train_seeds)))
     used = {sim for _, sim, _, ev in sims.log if not ev}
     assert used == {"a", "b", "c"}
-    evals = [r["env_steps"] for r in learner.evaluations]
+    evals = [r["env_steps"] for r in learner.evaluation.rows]
     assert evals[0] == 0 and evals[-1] == LOOP.total_steps and evals == sorted(evals)
     for kind, _, seed, ev in sims.log:
         if ev:
@@ -125,7 +125,7 @@ def started_learner(max_update_lag: int = 100, **liveness):
     learner = OnlineLearner(agent, ["a"], PointReach.obs_dim, PointReach.act_dim,
                             OnlineConfig(loop=loop, max_update_lag=max_update_lag,
                                          liveness=LivenessConfig(**liveness)))
-    learner.next_eval = 10_000  # skip the initial evaluation: train at once
+    learner.evaluation.next_at = 10_000  # skip the initial evaluation: train at once
     learner.tick(0.0)
     [reset] = learner.start()
     assert not reset.evaluation

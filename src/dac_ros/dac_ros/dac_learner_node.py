@@ -199,11 +199,11 @@ class DacLearner(Node):
         if stats:
             self.last_stats = stats
         self.dispatch(self.learner.poll())
-        for row in self.learner.new_evaluations:
+        for row in self.learner.evaluation.new_rows:
             self.run.record_evaluation(self.agent, row)
             self.get_logger().info(f"evaluation at {row['env_steps']} env steps: success {row['success_rate']:.2f}, "
                                    f"return {row['mean_return']:.2f}")
-        self.learner.new_evaluations.clear()
+        self.learner.evaluation.new_rows.clear()
         if self.agent.env_steps >= self.next_checkpoint:
             self.save()
         if self.learner.finished:
@@ -260,7 +260,7 @@ class DacLearner(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.env_steps = int(self.agent.env_steps)
         msg.gradient_updates = int(self.agent.td3_steps)
-        evaluations = self.learner.evaluations if self.learner is not None else []
+        evaluations = self.learner.evaluation.rows if self.learner is not None else []
         msg.eval_success_rate = float(evaluations[-1]["success_rate"]) if evaluations else math.nan
         msg.eval_env_steps = int(evaluations[-1]["env_steps"]) if evaluations else 0
         counts = self.learner.counts() if self.learner is not None else {}

@@ -53,7 +53,7 @@ from dac_ros.core.config import VARIANTS
 from dac_ros.core.training import LoopConfig, next_eval_step
 from dac_ros.liveness import LivenessConfig, PeerGone
 from dac_ros.settings import documented, non_empty, non_negative, one_of, positive
-from dac_ros.transitions import Rejected, StepCheck, as_vector
+from dac_ros.transitions import Rejected, StepCheck, as_vector, check_continues
 
 
 @dataclass(frozen=True)
@@ -154,6 +154,52 @@ class RejectedTransition(Rejected):
     """A transition that must not enter any buffer; the message says why."""
 
 
+class EvaluationRounds:
+    """When the learner evaluates and what each evaluation found: the in-process trainer's schedule
+    (every ``eval_every`` env steps, denser early; a fresh agent first), ``eval_episodes`` episodes with
+    seeds ``eval_seed + i``, one row per evaluation with the keys of ``EvalResult.as_dict``."""
+
+    def __init__(self, loop: LoopConfig, env_steps: int):
+        self.loop = loop
+        self.next_at = next_eval_step(env_steps, loop) if env_steps > 0 else 0
+        self.handed_out = 0                                   # episodes of the current round started
+        self.results: list[tuple[bool, float, int]] = []      # (success, return, length)
+        self.rows: list[dict[str, Any]] = []
+        self.new_rows: list[dict[str, Any]] = []              # not yet taken by the caller
+        self.final_done = False
+
+    def due(self, steps_taken: int, done_training: bool) -> bool:
+        """An evaluation is due or running."""
+        return not self.final_done and (steps_taken >= self.next_at or done_training)
+
+    def next_seed(self) -> int | None:
+        """The seed of the round's next episode (None: all are handed out)."""
+        if self.handed_out >= self.loop.eval_episodes:
+            return None
+        self.handed_out += 1
+        return self.loop.eval_seed + self.handed_out - 1
+
+    def record(self, success: bool, episode_return: float, length: int) -> None:
+        self.results.append((bool(success), float(episode_return), int(length)))
+
+    @property
+    def complete(self) -> bool:
+        return len(self.results) >= self.loop.eval_episodes
+
+    def close(self, env_steps: int, episodes: int, final: bool) -> dict[str, Any]:
+        """Sum the round up into its row; the next round is scheduled from ``env_steps``."""
+        successes, returns, lengths = zip(*self.results)
+        row = {"env_steps": env_steps, "episodes": episodes, "success_rate": float(np.mean(successes)),
+               "mean_return": float(np.mean(returns)), "std_return": float(np.std(returns)),
+               "mean_length": float(np.mean(lengths))}
+        self.rows.append(row)
+        self.new_rows.append(row)
+        self.results, self.handed_out = [], 0
+        self.final_done = final
+        self.next_at = next_eval_step(env_steps, self.loop)
+        return row
+
+
 class OnlineLearner:
     """Drives simulators for one agent (see the module docstring)."""
 
@@ -169,21 +215,15 @@ class OnlineLearner:
                              f"for {self.obs_dim}/{self.act_dim}")
         self.sims = {name: _Sim(name) for name in sims}
         self.training_episodes_started = agent.episodes
-        # A fresh agent is evaluated before training, as in-process.
-        self.next_eval = next_eval_step(agent.env_steps, config.loop) if agent.env_steps > 0 else 0
-        self.eval_started = 0          # evaluation episodes handed out in the current evaluation
-        self.eval_results: list[tuple[bool, float, int]] = []   # (success, return, length)
-        self.evaluations: list[dict[str, Any]] = []
-        self.new_evaluations: list[dict[str, Any]] = []       # not yet taken by the caller
-        self.final_evaluation_done = False
+        self.evaluation = EvaluationRounds(config.loop, agent.env_steps)
         self.finished = False
         self.rejected: Counter = Counter()   # transitions refused, by reason
         self.aborted: Counter = Counter()    # episodes aborted, by reason
         self.now: float | None = None        # the last time tick() was given
 
     def restore_evaluations(self, rows: list[dict[str, Any]]) -> None:
-        """On resume: the run's earlier evaluations (for the status and the schedule)."""
-        self.evaluations = [dict(r) for r in rows]
+        """On resume: the run's earlier evaluations (for the status)."""
+        self.evaluation.rows = [dict(r) for r in rows]
 
     # ------------------------------------------------------------------ state
 
@@ -199,7 +239,7 @@ class OnlineLearner:
     @property
     def evaluation_due(self) -> bool:
         """An evaluation is due or running (training episodes finish, then evaluation episodes run)."""
-        return not self.final_evaluation_done and (self.steps_taken >= self.next_eval or self.done_training)
+        return self.evaluation.due(self.steps_taken, self.done_training)
 
     def _lagging(self) -> bool:
         return self.agent.pending_updates > self.cfg.max_update_lag
@@ -223,9 +263,8 @@ class OnlineLearner:
         if self.evaluation_due:
             if self.agent.pending_updates > 0:
                 return []  # evaluate the policy after its updates, as in-process; poll() starts it
-            if self.eval_started < loop.eval_episodes:
-                seed = loop.eval_seed + self.eval_started
-                self.eval_started += 1
+            seed = self.evaluation.next_seed()
+            if seed is not None:
                 return self._reset(sim, seed, evaluation=True)
             return self._maybe_finish_evaluation()
         if self.done_training:
@@ -245,22 +284,9 @@ class OnlineLearner:
         return output
 
     def _maybe_finish_evaluation(self) -> list[Output]:
-        loop = self.cfg.loop
-        if len(self.eval_results) < loop.eval_episodes or any(s.phase is not Phase.IDLE for s in self.sims.values()):
+        if not self.evaluation.complete or any(s.phase is not Phase.IDLE for s in self.sims.values()):
             return []
-        successes = [s for s, _, _ in self.eval_results]
-        returns = [r for _, r, _ in self.eval_results]
-        lengths = [n for _, _, n in self.eval_results]
-        row = {"env_steps": self.agent.env_steps, "episodes": self.agent.episodes,
-               # The same keys as the in-process trainer's evaluations (EvalResult.as_dict).
-               "success_rate": float(np.mean(successes)), "mean_return": float(np.mean(returns)),
-               "std_return": float(np.std(returns)), "mean_length": float(np.mean(lengths))}
-        self.evaluations.append(row)
-        self.new_evaluations.append(row)
-        self.eval_results, self.eval_started = [], 0
-        if self.done_training:
-            self.final_evaluation_done = True
-        self.next_eval = next_eval_step(self.agent.env_steps, loop)
+        self.evaluation.close(self.agent.env_steps, self.agent.episodes, final=self.done_training)
         outputs: list[Output] = []
         for sim in self.sims.values():
             outputs += self._next_episode(sim)
@@ -330,15 +356,10 @@ class OnlineLearner:
         # Nothing that arrives aborts an episode (a flood of garbage must not stall training): a step that
         # does not continue the running episode exactly is refused, and the liveness timeouts recover
         # from whatever was lost (a command, a transition, a restarted simulator).
-        if episode_id != sim.episode_id:
-            raise self._reject("episode_id", f"transition of episode {episode_id} on {sim_name!r}, which is not "
-                                             f"the running episode ({sim.episode_id})")
-        if step != sim.step:
-            raise self._reject("step_order", f"step {step} of episode {episode_id} on {sim_name!r}; expected "
-                                             f"{sim.step}")
-        if sim.obs is not None and not np.array_equal(obs, sim.obs):
-            raise self._reject("discontinuous", f"step {step} on {sim_name!r} does not start from the last "
-                                                "observation")
+        try:
+            check_continues(taken.episode_id, taken.step, obs, sim.episode_id, sim.step, sim.obs)
+        except Rejected as error:
+            raise self._reject(error.reason, f"{sim_name or '/'}: {error}") from None
         asked = sim.last_output.action if isinstance(sim.last_output, Command) else None
         if asked is not None and not np.allclose(act, asked, atol=ACTION_TOLERANCE):
             raise self._reject("action_mismatch", f"step {step} on {sim_name!r} applied {act.tolist()}, not the "
@@ -363,7 +384,7 @@ class OnlineLearner:
         if not ended:
             return self._act(sim)
         if sim.evaluation:
-            self.eval_results.append((bool(terminated), sim.episode_return, sim.step))
+            self.evaluation.record(bool(terminated), sim.episode_return, sim.step)
         return self._next_episode(sim)
 
     def _release_held(self, sim: _Sim) -> None:

@@ -39,7 +39,7 @@ import numpy as np
 
 from dac_ros.liveness import LivenessConfig, PeerGone
 from dac_ros.settings import documented, non_negative, one_of, positive
-from dac_ros.transitions import Rejected, StepCheck, TransitionRules
+from dac_ros.transitions import Rejected, StepCheck, TransitionRules, check_continues
 
 TRANSITION_TYPE = "dac_msgs/msg/Transition"
 SUMMARY_TYPE = "dac_msgs/msg/EpisodeSummary"
@@ -133,6 +133,23 @@ class _Episode:
     rejected: Counter = field(default_factory=Counter)
     undecodable: Counter = field(default_factory=Counter)
     topics_seen: set[str] = field(default_factory=set)
+    poses_at_start: dict[str, int] = field(default_factory=dict)   # the teleop mapper's rejections by then
+
+    def metadata(self, settings: RecorderSettings, layout_version: int, now: float, success: bool,
+                 poses: dict[str, int]) -> dict[str, Any]:
+        """The bag's metadata, derived from what was written (``poses``: the mapper's rejections now)."""
+        assert self.ending is not None
+        return {
+            "task": settings.task, "operator": settings.operator, "episode_id": self.episode_id,
+            "observation_layout": layout_version,
+            "target": self.target, "success": bool(success), "length": self.steps,
+            "ended_by": self.ending["ended_by"],
+            "started_at_utc": datetime.fromtimestamp(self.started_wall, timezone.utc).isoformat(),
+            "duration_s": f"{now - self.started:.3f}",
+            **{f"rejected_{k}": poses.get(k, 0) - self.poses_at_start.get(k, 0) for k in poses},
+            **{f"rejected_transitions_{k}": v for k, v in self.rejected.items()},
+            **{f"undecodable_{k}": v for k, v in self.undecodable.items()},
+        }
 
 
 class EpisodeRecording:
@@ -173,7 +190,6 @@ class EpisodeRecording:
         self.reset_sent_at = 0.0
         self.last_id_seen: int | None = None  # the simulator's newest episode id seen in a transition
         self.sim_seen_at: float | None = None  # the simulator's service last seen available
-        self._poses_at_start: dict[str, int] = {}
 
     # ------------------------------------------------------------------ queries
     def done(self) -> bool:
@@ -218,8 +234,7 @@ class EpisodeRecording:
         name = f"episode_{self.index:06d}"
         writer = self.open_writer(self.session_dir / name)
         self.episode = _Episode(self.index, int(episode_id), int(target), check, obs, writer, time.time(), now,
-                                last_step_at=now)
-        self._poses_at_start = dict(self.pose_rejections())
+                                last_step_at=now, poses_at_start=dict(self.pose_rejections()))
         self.state = State.RECORDING
         outputs: list[Output] = [Log("info", "start", f"recording {name}: simulator episode {episode_id}, "
                                                       f"target {target}")]
@@ -247,16 +262,12 @@ class EpisodeRecording:
         # Nothing that arrives aborts an episode by itself (a flood of bad messages must not end one): a
         # step that does not continue it exactly is refused; the liveness timeouts end an episode that
         # stopped receiving good steps (a lost step, a restarted simulator).
-        if episode_id != ep.episode_id:
-            if episode_id < ep.episode_id and not ep.got_first_step:
-                return []  # an earlier episode's step still in flight
-            return self._reject("episode_id", f"rejected a transition of simulator episode {episode_id} while "
-                                              f"recording episode {ep.episode_id}")
-        if step != ep.steps:
-            return self._reject("step_order", f"rejected a transition: step {step} (expected {ep.steps})")
-        if not np.array_equal(obs, ep.last_obs):
-            return self._reject("discontinuous", f"rejected a transition: step {step} does not start from the "
-                                                 "last observation")
+        if episode_id < ep.episode_id and not ep.got_first_step:
+            return []  # an earlier episode's step still in flight
+        try:
+            check_continues(int(episode_id), int(step), obs, ep.episode_id, ep.steps, ep.last_obs)
+        except Rejected as error:
+            return self._reject(error.reason, f"rejected a transition: {error}")
         self._write(ep, self.topics["transition"], TRANSITION_TYPE, data)
         ep.steps += 1
         ep.got_first_step, ep.last_step_at, ep.last_obs = True, now, next_obs
@@ -392,18 +403,7 @@ class EpisodeRecording:
         assert ep is not None and ep.ending is not None
         summary = ep.ending.get("summary")   # taken only if it agrees with the bag (on_summary)
         success = summary["success"] if summary is not None else ep.ending["terminated"]
-        poses = self.pose_rejections()
-        metadata = {
-            "task": self.s.task, "operator": self.s.operator, "episode_id": ep.episode_id,
-            "observation_layout": self.layout_version,
-            "target": ep.target, "success": bool(success), "length": ep.steps,
-            "ended_by": ep.ending["ended_by"],
-            "started_at_utc": datetime.fromtimestamp(ep.started_wall, timezone.utc).isoformat(),
-            "duration_s": f"{now - ep.started:.3f}",
-            **{f"rejected_{k}": poses.get(k, 0) - self._poses_at_start.get(k, 0) for k in poses},
-            **{f"rejected_transitions_{k}": v for k, v in ep.rejected.items()},
-            **{f"undecodable_{k}": v for k, v in ep.undecodable.items()},
-        }
+        metadata = ep.metadata(self.s, self.layout_version, now, success, self.pose_rejections())
         path = ep.writer.close(metadata)
         self.episode, self.state = None, State.IDLE
         self.index += 1

@@ -42,6 +42,21 @@ def as_vector(value: Any, size: int, what: str) -> np.ndarray:
     return array
 
 
+def check_continues(episode_id: int, step: int, obs: np.ndarray, running_id: int | None, next_step: int,
+                    last_obs: np.ndarray | None) -> None:
+    """A step is taken only if it continues the running episode exactly: its id, the next step number,
+    starting from the last observation (``None``: not known yet). Raises :class:`Rejected` with reason
+    ``episode_id``, ``step_order`` or ``discontinuous``."""
+    if episode_id != running_id:
+        raise Rejected("episode_id", f"a step of episode {episode_id}, which is not the running episode "
+                                     f"({running_id})")
+    if step != next_step:
+        raise Rejected("step_order", f"step {step} of episode {episode_id}; expected {next_step}")
+    if last_obs is not None and not np.array_equal(obs, last_obs):
+        raise Rejected("discontinuous", f"step {step} of episode {episode_id} does not start from the last "
+                                        "observation")
+
+
 @dataclass(frozen=True)
 class TransitionRules:
     """What every node that takes transitions (demo_recorder, dac_learner) asks of them beyond their
