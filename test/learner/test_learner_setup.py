@@ -1,5 +1,5 @@
 """What a dac_learner run starts from (dac_ros.learner_setup), without ROS: its settings read from
-parameter values, its run directory resumed or created, its live demonstrations."""
+parameter values, its run directory resumed or created and kept, its status, its live demonstrations."""
 from __future__ import annotations
 
 import numpy as np
@@ -7,7 +7,7 @@ import pytest
 
 from dac_ros.core.agent import DACAgent
 from dac_ros.core.config import AgentConfig, TD3Config, variant
-from dac_ros.learner_setup import LearnerPlan, LiveDemonstrations, open_training
+from dac_ros.learner_setup import LearnerPlan, LiveDemonstrations, RunKeeper, open_training, status_numbers
 from dac_ros.ros_params import ParameterError
 from dac_ros.transitions import Rejected, StepCheck
 
@@ -80,3 +80,49 @@ def test_no_run_directory_is_left_when_the_demonstrations_are_missing(tmp_path):
     with pytest.raises(ValueError, match="no rosbag2 bag there"):
         open_training(plan(tmp_path, scripted_demos=0, demos=[str(tmp_path / "nothing")]), print)
     assert not (tmp_path / "run").exists()
+
+
+def evaluate(learner, success: bool) -> None:
+    """One whole evaluation round, as the learner's evaluation episodes would report it."""
+    rounds = learner.evaluation
+    while rounds.next_seed() is not None:
+        rounds.record(success, 1.0 if success else 0.0, 7)
+    rounds.close(learner.agent.env_steps, learner.agent.episodes, final=False)
+
+
+def test_the_run_keeper_checkpoints_on_schedule_and_books_each_evaluation_once(tmp_path):
+    p = plan(tmp_path, checkpoint_every=100)
+    agent, run, learner = open_training(p, print)
+    keeper = RunKeeper(run, agent, learner, p.settings)
+    agent.env_steps = 99
+    assert keeper.save_if_due() == [] and not run.latest.exists()
+    agent.env_steps = 150
+    (line,) = keeper.save_if_due()
+    assert "150 env steps" in line and run.latest.exists() and keeper.next_checkpoint == 200
+    assert keeper.save_if_due() == []                               # not again before 200
+    assert [r["env_steps"] for r in run.rows() if r["kind"] == "checkpoint"] == [150]
+
+    evaluate(learner, success=False)
+    (line,) = keeper.take_evaluations()
+    assert "success 0.00" in line and keeper.take_evaluations() == []  # each row is booked once
+    assert run.best.exists()                                        # the first evaluation is the best so far
+    best_before = run.best.stat().st_mtime_ns
+    evaluate(learner, success=False)
+    keeper.take_evaluations()
+    assert run.best.stat().st_mtime_ns == best_before               # no better: best.pt stays
+    assert [r["success_rate"] for r in run.evaluations()] == [0.0, 0.0]
+
+
+def test_the_status_says_the_latest_evaluation_and_every_count(tmp_path):
+    agent, _, learner = open_training(plan(tmp_path), print)
+    fields, statistics = status_numbers(agent, learner, {"critic_loss": 0.5}, {"shape": 2})
+    assert np.isnan(fields["eval_success_rate"]) and fields["eval_env_steps"] == 0
+    assert statistics == {"critic_loss": 0.5, "rejected_demo_shape": 2.0}
+    learner.rejected["frame"] += 3
+    agent.env_steps = 40
+    evaluate(learner, success=True)
+    fields, statistics = status_numbers(agent, learner, {}, {})
+    assert fields["eval_success_rate"] == 1.0 and fields["eval_env_steps"] == 40 and fields["env_steps"] == 40
+    assert statistics == {"rejected_frame": 3.0}
+    fields, statistics = status_numbers(agent, None, {}, {})        # deploy mode: no learner
+    assert np.isnan(fields["eval_success_rate"]) and statistics == {}

@@ -118,20 +118,17 @@ def test_block_yaw_is_readable_from_rot():
         env.close()
 
 
-def test_readme_defaults_table_matches_config():
-    rows = dict(re.findall(r"^\| `(\w+)` \| ([^|]+) \|", README, re.M))
-    defaults = SimConfig()
-    for field in dataclasses.fields(SimConfig):
-        assert field.name in rows, f"README does not document {field.name}"
-        assert rows[field.name].strip() == str(getattr(defaults, field.name)), field.name
-
-
 def test_params_yaml_lists_the_node_defaults():
     from dac_kuka_sim.kuka_sim_node import Parameters
 
     params = yaml.safe_load((PACKAGE / "config" / "kuka_sim.yaml").read_text())["kuka_sim"]["ros__parameters"]
     assert params == dataclasses.asdict(Parameters())
     assert all(f.metadata["help"] for f in dataclasses.fields(Parameters))   # every parameter described
-    config = SimConfig()
-    for name in ("control_hz", "substeps", "max_step", "max_episode_steps"):
-        assert params[name] == getattr(config, name)
+    # The settings passed on to the simulator are SimConfig's, default and description.
+    config, described = SimConfig(), {f.name: f.metadata["help"] for f in dataclasses.fields(SimConfig)}
+    node_help = {f.name: f.metadata["help"] for f in dataclasses.fields(Parameters)}
+    for name, sim_name in (("control_hz", "control_hz"), ("substeps", "substeps"), ("max_step", "max_step"),
+                           ("max_episode_steps", "max_episode_steps"), ("gui", "gui"),
+                           ("image_width", "render_width"), ("image_height", "render_height")):
+        assert params[name] == getattr(config, sim_name)
+        assert node_help[name].startswith(described[sim_name]), name

@@ -13,52 +13,52 @@ from typing import Any
 
 from .layout import PUSH_NEXT, REACH, TASKS
 
+def setting(default: Any, help: str) -> Any:  # noqa: A002 - "help" as in dac_ros.settings
+    """A setting's default and its description, in the field's metadata (dac_ros.settings' convention,
+    written out here: this package depends on no other of the project's)."""
+    return dataclasses.field(default=default, metadata={"help": help})
+
+
 #: Time limit (control steps) of each task when ``max_episode_steps`` is 0.
 DEFAULT_MAX_EPISODE_STEPS = {REACH: 50, PUSH_NEXT: 100}
 
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Settings of one simulator instance (the environment's keyword arguments)."""
+    """Settings of one simulator instance (the environment's keyword arguments; each field's
+    ``help`` is its one description, which the package README's table and the node's parameters use)."""
 
-    control_hz: float = 10.0
-    """Control rate: one action per 1/control_hz s of simulated time."""
-    substeps: int = 24
-    """Physics steps per control step; physics dt = 1 / (control_hz * substeps) = 1/240 s by default."""
-    max_step: float = 0.03
-    """Metres of commanded tool displacement per unit action, per axis and control step."""
-    max_episode_steps: int = 0
-    """Time limit in control steps; 0 picks the task's default (Reach 50, PushNext 100)."""
-    workspace_low: tuple[float, float, float] = (0.45, -0.25, 0.02)
-    """Lower corner of the box the tool point's target is clipped to."""
-    workspace_high: tuple[float, float, float] = (0.72, 0.25, 0.30)
-    """Upper corner of that box. The box lies where the arm reaches every point
-    pointing down with every joint at least 0.11 rad inside its limits."""
-    start_position: tuple[float, float, float] = (0.585, 0.0, 0.25)
-    """Tool point at the start of every episode (the arm is reset to joint angles solved once for it)."""
-    spawn_low: tuple[float, float] = (0.48, -0.20)
-    """Lower (x, y) corner of the region block centres are drawn from."""
-    spawn_high: tuple[float, float] = (0.69, 0.20)
-    """Upper (x, y) corner of that region."""
-    min_block_separation: float = 0.10
-    """Minimum distance between block centres at reset."""
-    reach_distance: float = 0.05
-    """Reach succeeds when the tool point is within this distance of the target block's centre."""
-    adjacency_distance: float = 0.08
-    """PushNext succeeds when the pushed block's centre is within this horizontal distance of the
-    other block's centre (faces at most 3 cm apart) and every block still rests on the table."""
-    push_start_distance: float = 0.15
-    """PushNext: minimum distance between the block to push and its partner at reset."""
-    position_gain: float = 0.3
-    """Joint position-control gain (pybullet POSITION_CONTROL positionGain)."""
-    max_joint_force: float = 300.0
-    """Joint motor force limit, N m (the IIWA URDF's effort limit)."""
-    gui: bool = False
-    """Open pybullet's GUI instead of the headless DIRECT mode."""
-    render_width: int = 320
-    """Width of render() frames, pixels."""
-    render_height: int = 240
-    """Height of render() frames, pixels."""
+    control_hz: float = setting(10.0, "Control rate: one action per 1/control_hz s of simulated time.")
+    substeps: int = setting(24, "Physics steps per control step; physics dt = 1 / (control_hz * substeps) = 1/240 s "
+                                "by default.")
+    max_step: float = setting(0.03, "Metres of commanded tool displacement per unit action, per axis and control "
+                                    "step.")
+    max_episode_steps: int = setting(0, "Time limit in control steps; 0 picks the task's default (Reach 50, PushNext "
+                                        "100).")
+    workspace_low: tuple[float, float, float] = setting(
+        (0.45, -0.25, 0.02), "Lower corner of the box the tool point's target is clipped to.")
+    workspace_high: tuple[float, float, float] = setting(
+        (0.72, 0.25, 0.30), "Upper corner of that box. The box lies where the arm reaches every point pointing "
+                            "down with every joint at least 0.11 rad inside its limits.")
+    start_position: tuple[float, float, float] = setting(
+        (0.585, 0.0, 0.25), "Tool point at the start of every episode (the arm is reset to joint angles solved "
+                            "once for it).")
+    spawn_low: tuple[float, float] = setting((0.48, -0.20), "Lower (x, y) corner of the region block centres are "
+                                                            "drawn from.")
+    spawn_high: tuple[float, float] = setting((0.69, 0.20), "Upper (x, y) corner of that region.")
+    min_block_separation: float = setting(0.10, "Minimum distance between block centres at reset.")
+    reach_distance: float = setting(0.05, "Reach succeeds when the tool point is within this distance of the target "
+                                          "block's centre.")
+    adjacency_distance: float = setting(0.08, "PushNext succeeds when the pushed block's centre is within this "
+                                              "horizontal distance of the other block's centre (faces at most 3 cm "
+                                              "apart) and every block still rests on the table.")
+    push_start_distance: float = setting(0.15, "PushNext: minimum distance between the block to push and its partner "
+                                               "at reset.")
+    position_gain: float = setting(0.3, "Joint position-control gain (pybullet POSITION_CONTROL positionGain).")
+    max_joint_force: float = setting(300.0, "Joint motor force limit, N m (the IIWA URDF's effort limit).")
+    gui: bool = setting(False, "Open pybullet's GUI instead of the headless DIRECT mode.")
+    render_width: int = setting(320, "Width of camera frames (render(); kuka_sim's camera/image_raw), pixels.")
+    render_height: int = setting(240, "Height of camera frames (render(); kuka_sim's camera/image_raw), pixels.")
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.control_hz) and self.control_hz > 0):
@@ -102,3 +102,10 @@ class SimConfig:
         if unknown:
             raise TypeError(f"unknown simulator setting(s): {', '.join(unknown)}; known: {', '.join(sorted(known))}")
         return cls(**{k: tuple(v) if isinstance(v, (list, tuple)) else v for k, v in kwargs.items()})
+
+
+def same_as(name: str, note: str = "") -> Any:
+    """A field with :class:`SimConfig`'s ``name`` default and description (``note`` appended), for a
+    setting that is passed on to the simulator (kuka_sim's parameters)."""
+    original = {f.name: f for f in dataclasses.fields(SimConfig)}[name]
+    return setting(original.default, f"{original.metadata['help']} {note}".strip())

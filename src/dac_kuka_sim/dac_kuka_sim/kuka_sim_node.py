@@ -56,8 +56,7 @@ from __future__ import annotations
 import signal
 import sys
 import time
-from dataclasses import dataclass, field, fields
-from typing import Any
+from dataclasses import dataclass, fields
 
 import numpy as np
 import rclpy
@@ -76,52 +75,116 @@ from sensor_msgs.msg import Image, JointState
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions, markers
+from .config import same_as, setting
 from .episode_goal import describe, goal_message
 from .env import KukaBlockEnv
 from .layout import BLOCK_COLOURS, TASKS
 from .scene import JOINT_NAMES
 
 MODES = ("lockstep", "realtime")
+RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 #: The episode goal's QoS: a subscriber that joins later gets the goal of the episode in progress.
 GOAL_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 WARN_EVERY_S = 5.0
 
 
-def _param(default: Any, help: str) -> Any:  # noqa: A002 - "help" as in dac_ros.settings
-    """A parameter's default and description, in the field's metadata (the convention of
-    dac_ros.settings, written out here: this package depends on no other of the project's)."""
-    return field(default=default, metadata={"help": help})
-
-
 @dataclass(frozen=True)
 class Parameters:
     """The node's parameters and their defaults (each with its description), read once at start-up."""
 
-    task: str = _param("KukaReach-v0", f"Task: one of {', '.join(TASKS)}.")
-    mode: str = _param("lockstep", "lockstep: one control step per received command (training); realtime: "
+    task: str = setting("KukaReach-v0", f"Task: one of {', '.join(TASKS)}.")
+    mode: str = setting("lockstep", "lockstep: one control step per received command (training); realtime: "
                                    "steps at control_hz applying the latest command (teleoperation).")
-    seed: int = _param(0, "Seeds the generator that draws every episode's layout seed.")
-    control_hz: float = _param(10.0, "Control rate, Hz of simulated time (realtime mode: also of wall time).")
-    substeps: int = _param(24, "Physics steps per control step (physics dt = 1 / (control_hz * substeps); "
-                               "1/240 s by default).")
-    max_step: float = _param(0.03, "Metres of tool displacement per control step for a unit action, per axis.")
-    max_episode_steps: int = _param(0, "Time limit in control steps; 0 = the task's default (Reach 50, "
-                                       "PushNext 100).")
-    command_timeout: float = _param(0.1, "Realtime mode: a command older than this (s, wall time since "
+    seed: int = setting(0, "Seeds the generator that draws every episode's layout seed.")
+    control_hz: float = same_as("control_hz", "Realtime mode: also of wall time.")
+    substeps: int = same_as("substeps")
+    max_step: float = same_as("max_step")
+    max_episode_steps: int = same_as("max_episode_steps")
+    command_timeout: float = setting(0.1, "Realtime mode: a command older than this (s, wall time since "
                                          "receipt) counts as zero.")
-    auto_reset: bool = _param(True, "Start the next episode as soon as one ends (else wait for reset_episode).")
-    reject_ratio: float = _param(10.0, "Reject commands with a component above this multiple of the maximum "
+    auto_reset: bool = setting(True, "Start the next episode as soon as one ends (else wait for reset_episode).")
+    reject_ratio: float = setting(10.0, "Reject commands with a component above this multiple of the maximum "
                                        "step.")
-    frame_id: str = _param("world", "World frame name: header frame of published poses; commands must use it "
+    frame_id: str = setting("world", "World frame name: header frame of published poses; commands must use it "
                                     "(or leave it empty).")
-    publish_clock: bool = _param(True, "Publish /clock (simulated time). With several simulators, keep it on "
+    publish_clock: bool = setting(True, "Publish /clock (simulated time). With several simulators, keep it on "
                                        "for one only (or remap /clock per simulator).")
-    publish_images: bool = _param(False, "Publish camera/image_raw (rgb8).")
-    image_rate: float = _param(2.0, "Camera images per second of simulated time.")
-    image_width: int = _param(320, "Camera image width, pixels.")
-    image_height: int = _param(240, "Camera image height, pixels.")
-    gui: bool = _param(False, "Open pybullet's GUI (needs a display).")
+    publish_images: bool = setting(False, "Publish camera/image_raw (rgb8).")
+    image_rate: float = setting(2.0, "Camera images per second of simulated time.")
+    image_width: int = same_as("render_width")
+    image_height: int = same_as("render_height")
+    gui: bool = same_as("gui", "Needs a display.")
+
+
+def declare_parameters(node: Node) -> Parameters:
+    """Declare every field of :class:`Parameters` on ``node`` (read-only, described) and read them."""
+    values = {}
+    for f in fields(Parameters):
+        name, default = f.name, f.default
+        # Floats accept integers too (a YAML "control_hz: 20" is an integer).
+        descriptor = ParameterDescriptor(description=f.metadata["help"], read_only=True,
+                                         dynamic_typing=isinstance(default, float))
+        value = node.declare_parameter(name, default, descriptor).value
+        if isinstance(default, float):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"parameter {name} must be a number, got {value!r}")
+            value = float(value)
+        values[name] = value
+    return Parameters(**values)
+
+
+class WarnThrottle:
+    """A warning at most every WARN_EVERY_S per key (rclpy's own throttle inspects the caller's frame on
+    every call, about 1 ms: too dear for a node taking a flood of bad commands)."""
+
+    def __init__(self, logger):
+        self.logger, self.last = logger, {}
+
+    def __call__(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self.last.get(key, -WARN_EVERY_S) >= WARN_EVERY_S:
+            self.last[key] = now
+            self.logger.warn(text)
+
+
+class StateTopics:
+    """The state topics (tool, blocks, joints, markers, clock, camera), each built and sent only while it has
+    subscribers: building unheard messages costs a tenth of a step."""
+
+    def __init__(self, node: Node, p: Parameters):
+        self.p = p
+        self.ee = node.create_publisher(PoseStamped, "ee_pose", RELIABLE)
+        self.blocks = node.create_publisher(PoseArray, "block_poses", RELIABLE)
+        self.joints = node.create_publisher(JointState, "joint_states", RELIABLE)
+        self.markers = node.create_publisher(MarkerArray, "scene_markers", RELIABLE)
+        self.clock = node.create_publisher(ClockMsg, "/clock", RELIABLE) if p.publish_clock else None
+        self.image = node.create_publisher(Image, "camera/image_raw", QoSProfile(
+            depth=2, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)) \
+            if p.publish_images else None
+        self.next_image_time = 0.0
+
+    def publish(self, t: float, env: KukaBlockEnv) -> None:
+        frame, scene = self.p.frame_id, env.scene
+        want_markers = self.markers.get_subscription_count() > 0
+        tool = scene.tool_pose() if want_markers or self.ee.get_subscription_count() else None
+        blocks = scene.block_poses() if want_markers or self.blocks.get_subscription_count() else None
+        if tool is not None and self.ee.get_subscription_count():
+            self.ee.publish(conversions.pose_stamped(t, frame, *tool))
+        if blocks is not None and self.blocks.get_subscription_count():
+            self.blocks.publish(conversions.pose_array(t, frame, *blocks))
+        if self.joints.get_subscription_count():
+            self.joints.publish(conversions.joint_state(t, JOINT_NAMES, *scene.joint_states()))
+        if want_markers:
+            goal = env.goal
+            self.markers.publish(markers.scene_markers(t, frame, scene.arm_link_frames(), *blocks, tool[0],
+                                                       goal.target, goal.next_to, describe(env.task, goal)))
+        if self.clock is not None and self.clock.get_subscription_count():
+            self.clock.publish(conversions.clock(t))
+        if self.image is not None and t >= self.next_image_time:
+            self.next_image_time = t + 1.0 / self.p.image_rate
+            if self.image.get_subscription_count():
+                self.image.publish(conversions.image(t, frame, env.render()))
 
 
 class KukaSimNode(Node):
@@ -129,7 +192,7 @@ class KukaSimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("kuka_sim")
-        self.params = self._declare_parameters()
+        self.params = declare_parameters(self)
         p = self.params
         if p.mode not in MODES:
             raise ValueError(f"parameter mode must be one of {MODES}, got {p.mode!r}")
@@ -142,7 +205,6 @@ class KukaSimNode(Node):
         self._period = self.env.config.control_period
         self._seeds = np.random.default_rng(p.seed)
         self._sim_time = 0.0
-        self._next_image_time = 0.0
         self._episode_id = 0
         self._steps = 0
         self._return = 0.0
@@ -150,22 +212,14 @@ class KukaSimNode(Node):
         self._episode_over = False
         self._latest: tuple[np.ndarray, float] | None = None   # realtime: (action, receipt time)
         self._counts = {"steps": 0, "rejected": 0}
-        self._warned: dict[str, float] = {}
+        self._warn = WarnThrottle(self.get_logger())
 
-        reliable = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_transition = self.create_publisher(Transition, "transition", QoSProfile(
             depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE))
-        self.pub_summary = self.create_publisher(EpisodeSummary, "episode_summary", reliable)
+        self.pub_summary = self.create_publisher(EpisodeSummary, "episode_summary", RELIABLE)
         self.pub_goal = self.create_publisher(EpisodeGoal, "episode_goal", GOAL_QOS)
-        self.pub_ee = self.create_publisher(PoseStamped, "ee_pose", reliable)
-        self.pub_blocks = self.create_publisher(PoseArray, "block_poses", reliable)
-        self.pub_joints = self.create_publisher(JointState, "joint_states", reliable)
-        self.pub_markers = self.create_publisher(MarkerArray, "scene_markers", reliable)
-        self.pub_clock = self.create_publisher(ClockMsg, "/clock", reliable) if p.publish_clock else None
-        self.pub_image = self.create_publisher(Image, "camera/image_raw", QoSProfile(
-            depth=2, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)) \
-            if p.publish_images else None
-        self.create_subscription(TwistStamped, "delta_twist_cmds", self._on_command, reliable)
+        self.state_topics = StateTopics(self, p)
+        self.create_subscription(TwistStamped, "delta_twist_cmds", self._on_command, RELIABLE)
         self.create_service(ResetEpisode, "reset_episode", self._on_reset)
         self._new_episode(seed=-1, target=-1, evaluation=False)
         if p.mode == "realtime":
@@ -173,29 +227,6 @@ class KukaSimNode(Node):
         self.get_logger().info(
             f"{p.mode} simulator ready: {self.env.task}, {p.control_hz:g} Hz x {p.substeps} substeps, "
             f"max step {p.max_step:g} m, observation {self.env.layout.dim} floats")
-
-    def _declare_parameters(self) -> Parameters:
-        values = {}
-        for f in fields(Parameters):
-            name, default = f.name, f.default
-            # Floats accept integers too (a YAML "control_hz: 20" is an integer).
-            descriptor = ParameterDescriptor(description=f.metadata["help"], read_only=True,
-                                             dynamic_typing=isinstance(default, float))
-            value = self.declare_parameter(name, default, descriptor).value
-            if isinstance(default, float):
-                if isinstance(value, bool) or not isinstance(value, (int, float)):
-                    raise ValueError(f"parameter {name} must be a number, got {value!r}")
-                value = float(value)
-            values[name] = value
-        return Parameters(**values)
-
-    def _warn(self, key: str, text: str) -> None:
-        """A warning at most every WARN_EVERY_S per key (rclpy's own throttle inspects the caller's
-        frame on every call, about 1 ms: too dear for a node taking a flood of bad commands)."""
-        now = time.monotonic()
-        if now - self._warned.get(key, -WARN_EVERY_S) >= WARN_EVERY_S:
-            self._warned[key] = now
-            self.get_logger().warn(text)
 
     # -- callbacks ----------------------------------------------------------------------------
     def _on_command(self, msg: TwistStamped) -> None:
@@ -261,7 +292,7 @@ class KukaSimNode(Node):
             seed = int(self._seeds.integers(2**31))
         _, info = self.env.reset(seed=seed, options={"target": target})
         self._steps, self._return, self._evaluation, self._episode_over = 0, 0.0, evaluation, False
-        self._publish_state()
+        self.state_topics.publish(self._sim_time, self.env)
         goal = goal_message(self._sim_time, self.params.frame_id, self._episode_id, self.env.task, self.env.goal,
                             seed)
         self.pub_goal.publish(goal)
@@ -293,35 +324,11 @@ class KukaSimNode(Node):
         self.pub_transition.publish(conversions.transition(
             self._sim_time, self.params.frame_id, self._episode_id, step, self.env.task, observation,
             info["applied_action"], next_observation, reward, terminated, truncated))
-        self._publish_state()
+        self.state_topics.publish(self._sim_time, self.env)
         if terminated or truncated:
             self._finish_episode(success=info["success"])
             if self.params.auto_reset:
                 self._new_episode(seed=-1, target=-1, evaluation=False, requested=False)
-
-    def _publish_state(self) -> None:
-        """Publish the state topics that have subscribers (building unheard messages costs a tenth of a step)."""
-        t, frame = self._sim_time, self.params.frame_id
-        scene = self.env.scene
-        want_markers = self.pub_markers.get_subscription_count() > 0
-        tool = scene.tool_pose() if want_markers or self.pub_ee.get_subscription_count() else None
-        blocks = scene.block_poses() if want_markers or self.pub_blocks.get_subscription_count() else None
-        if tool is not None and self.pub_ee.get_subscription_count():
-            self.pub_ee.publish(conversions.pose_stamped(t, frame, *tool))
-        if blocks is not None and self.pub_blocks.get_subscription_count():
-            self.pub_blocks.publish(conversions.pose_array(t, frame, *blocks))
-        if self.pub_joints.get_subscription_count():
-            self.pub_joints.publish(conversions.joint_state(t, JOINT_NAMES, *scene.joint_states()))
-        if want_markers:
-            goal = self.env.goal
-            self.pub_markers.publish(markers.scene_markers(t, frame, scene.arm_link_frames(), *blocks, tool[0],
-                                                           goal.target, goal.next_to, describe(self.env.task, goal)))
-        if self.pub_clock is not None and self.pub_clock.get_subscription_count():
-            self.pub_clock.publish(conversions.clock(t))
-        if self.pub_image is not None and t >= self._next_image_time:
-            self._next_image_time = t + 1.0 / self.params.image_rate
-            if self.pub_image.get_subscription_count():
-                self.pub_image.publish(conversions.image(t, frame, self.env.render()))
 
     def close(self) -> None:
         message = f"stopping after {self._counts['steps']} steps ({self._counts['rejected']} commands rejected)"

@@ -38,7 +38,6 @@ node with one line naming it.
 """
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -48,7 +47,8 @@ from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 
 from dac_ros.learner import Command, LearnerSettings, Rejected, Reset, Warning
 from dac_ros.learner_setup import (AGENT_DEFAULTS, AGENT_FROM_ALGO, LOOP_DEFAULTS, LOOP_FROM_SEED, LearnerPlan,
-                                   LiveDemonstrations, open_deployment, open_training)
+                                   LiveDemonstrations, RunKeeper, open_deployment, open_training,
+                                   status_numbers)
 from dac_ros.liveness import LivenessConfig, PeerGone
 from dac_ros.node_runner import KeyedThrottle, finish, run_node
 from dac_ros.ros_params import dataclass_params, declare_all
@@ -67,33 +67,65 @@ TRANSITIONS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
 WARN_EVERY_S = 2.0
 
 
+class SimulatorLink:
+    """One simulator's endpoints as the learner uses them: its steps in, commands out, resets asked
+    (a newer reset request replaces one still unanswered)."""
+
+    def __init__(self, node: "DacLearner", ns: str, scale: float):
+        from dac_msgs.msg import Transition
+        from dac_msgs.srv import ResetEpisode
+        from geometry_msgs.msg import TwistStamped
+
+        self.node, self.ns, self.scale = node, ns, scale   # scale: action -> m/s over one control period
+        self._twist, self._reset = TwistStamped, ResetEpisode
+        self.transition_topic = f"{ns}/transition"
+        self.pub = node.create_publisher(TwistStamped, f"{ns}/delta_twist_cmds", RELIABLE)
+        self.client = node.create_client(ResetEpisode, f"{ns}/reset_episode")
+        node.create_subscription(Transition, self.transition_topic, lambda msg: node.on_transition(ns, msg),
+                                 TRANSITIONS)
+        self.pending = None
+
+    def publishers(self) -> int:
+        """How many publishers its transition topic has now (a second one means steps are held)."""
+        return self.node.count_publishers(self.transition_topic)
+
+    def reset(self, task: str, seed: int, evaluation: bool = False) -> None:
+        if self.pending is not None and not self.pending.done():
+            self.client.remove_pending_request(self.pending)
+        future = self.pending = self.client.call_async(self._reset.Request(task=task, target=-1, seed=seed,
+                                                                          evaluation=evaluation))
+        future.add_done_callback(self._answered)
+
+    def _answered(self, future) -> None:
+        if self.pending is future:
+            self.pending = None
+        self.node.on_reset(self.ns, future.result())
+
+    def send(self, action: np.ndarray) -> None:
+        msg = self._twist()
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z = (float(a) * self.scale for a in action)
+        self.pub.publish(msg)
+
+
 class DacLearner(Node):
     def __init__(self) -> None:
         super().__init__("dac_learner")
         from dac_msgs.msg import TrainingStatus, Transition
-        from dac_msgs.srv import ResetEpisode
-        from geometry_msgs.msg import TwistStamped
         from std_srvs.srv import SetBool
 
-        self._twist, self._reset_type, self._status_type = TwistStamped, ResetEpisode, TrainingStatus
+        self._status_type = TrainingStatus
         import torch
 
         torch.set_num_threads(1)
         self.plan = LearnerPlan.from_values(declare_all(self, PARAMS))
         self.s, self.sims = self.plan.settings, self.plan.sims
-        self.pubs, self.reset_clients, self.pending_resets = {}, {}, {}
-        self.transition_topics = {ns: f"{ns}/transition" for ns in self.sims}
-        for ns in self.sims:
-            self.pubs[ns] = self.create_publisher(TwistStamped, f"{ns}/delta_twist_cmds", RELIABLE)
-            self.reset_clients[ns] = self.create_client(ResetEpisode, f"{ns}/reset_episode")
-            self.create_subscription(Transition, self.transition_topics[ns],
-                                     lambda msg, ns=ns: self.on_transition(ns, msg), TRANSITIONS)
+        self.links = {ns: SimulatorLink(self, ns, self.s.max_step * self.s.control_hz) for ns in self.sims}
         self.create_subscription(Transition, "demonstrations", self.on_demonstration, TRANSITIONS)
         self.status_pub = self.create_publisher(TrainingStatus, "training_status", LATCHED)
         self.create_service(SetBool, "~/pause", self.srv_pause)
         self.log = KeyedThrottle(self.get_logger(), WARN_EVERY_S)
         self.live = LiveDemonstrations(self.plan.check, self.s.live_demos)
-        self.last_stats: dict[str, float] = {}
         self.started = False
         self.learner = self.driver = None
         if self.s.mode == "deploy":
@@ -104,10 +136,8 @@ class DacLearner(Node):
                                        self.s.command_timeout, time.monotonic())
             self.get_logger().info(f"deploying {path} on {self.sims}")
         else:
-            from dac_ros.run_dir import next_checkpoint_step
-
-            self.agent, self.run, self.learner = open_training(self.plan, self.get_logger().info)
-            self.next_checkpoint = next_checkpoint_step(self.agent.env_steps, self.s.checkpoint_every)
+            self.agent, run, self.learner = open_training(self.plan, self.get_logger().info)
+            self.keeper = RunKeeper(run, self.agent, self.learner, self.s)
             if self.s.live_demos > 0 and self.agent.expert is None:
                 self.get_logger().info(f"waiting for {self.s.live_demos} demonstrations on "
                                        f"{self.resolve_topic_name('demonstrations')}")
@@ -116,10 +146,7 @@ class DacLearner(Node):
 
     # ------------------------------------------------------------------ what comes in
 
-    def on_reset(self, sim: str, future) -> None:
-        if self.pending_resets.get(sim) is future:
-            del self.pending_resets[sim]
-        response = future.result()
+    def on_reset(self, sim: str, response) -> None:
         if response is None or not response.success:
             self.get_logger().warning(f"{sim or '/'}: reset_episode failed: {getattr(response, 'message', '')}")
         if self.driver is not None:
@@ -139,7 +166,7 @@ class DacLearner(Node):
             self.dispatch(self.learner.on_transition(
                 sim, int(msg.episode_id), int(msg.step), msg.observation, msg.action, msg.next_observation,
                 bool(msg.terminated), bool(msg.truncated), float(msg.reward), frame=msg.header.frame_id,
-                publishers=self.count_publishers(self.transition_topics[sim])))
+                publishers=self.links[sim].publishers()))
         except Rejected as error:
             self.log("warning", f"reject-{error.reason}", f"rejected a transition: {error}")
 
@@ -174,12 +201,12 @@ class DacLearner(Node):
             self._train_tick()
 
     def _maybe_start(self) -> None:
-        if not all(c.service_is_ready() for c in self.reset_clients.values()):
+        if not all(link.client.service_is_ready() for link in self.links.values()):
             return
         if self.driver is not None:
             self.started = True
-            for sim in self.sims:  # a first observation for each simulator
-                self.request_reset(sim, self._reset_type.Request(task=self.s.task, target=-1, seed=-1))
+            for link in self.links.values():  # a first observation for each simulator
+                link.reset(self.s.task, seed=-1)
             return
         if self.agent.expert is None and self.agent.config.imitation:
             return  # live demonstrations still to come
@@ -191,24 +218,18 @@ class DacLearner(Node):
         try:
             self.dispatch(self.learner.tick(time.monotonic()))
         except PeerGone as gone:
-            self.save()
+            self.say([self.keeper.save()])
             self.get_logger().error(f"{gone}; checkpoint saved, stopping")
             finish(self, 1)
             return
         stats = self.learner.run_updates(self.s.updates_per_tick)
         if stats:
-            self.last_stats = stats
+            self.keeper.last_stats = stats
         self.dispatch(self.learner.poll())
-        for row in self.learner.evaluation.new_rows:
-            self.run.record_evaluation(self.agent, row)
-            self.get_logger().info(f"evaluation at {row['env_steps']} env steps: success {row['success_rate']:.2f}, "
-                                   f"return {row['mean_return']:.2f}")
-        self.learner.evaluation.new_rows.clear()
-        if self.agent.env_steps >= self.next_checkpoint:
-            self.save()
+        self.say(self.keeper.take_evaluations() + self.keeper.save_if_due())
         if self.learner.finished:
-            self.save()
-            self.get_logger().info(f"done: {self.agent.env_steps} env steps; run directory {self.run.path}")
+            self.say([self.keeper.save(), f"done: {self.agent.env_steps} env steps; run directory "
+                                          f"{self.keeper.run.path}"])
             self.publish_status()  # the final numbers reach every subscriber before the node goes
             self.status_pub.wait_for_all_acked(Duration(seconds=FINAL_STATUS_ACK_TIMEOUT_S))
             finish(self, 0)
@@ -218,55 +239,29 @@ class DacLearner(Node):
     def dispatch(self, outputs) -> None:
         for out in outputs:
             if isinstance(out, Command):
-                self.send(out.sim, out.action)
+                self.links[out.sim].send(out.action)
             elif isinstance(out, Reset):
-                self.request_reset(out.sim, self._reset_type.Request(task=self.s.task, target=-1, seed=out.seed,
-                                                                     evaluation=out.evaluation))
+                self.links[out.sim].reset(self.s.task, out.seed, out.evaluation)
             elif isinstance(out, Warning):
                 self.log("warning", out.key, out.text, out.throttle)
 
-    def request_reset(self, sim: str, request) -> None:
-        old = self.pending_resets.pop(sim, None)
-        if old is not None and not old.done():
-            self.reset_clients[sim].remove_pending_request(old)
-        future = self.reset_clients[sim].call_async(request)
-        self.pending_resets[sim] = future
-        future.add_done_callback(lambda done, sim=sim: self.on_reset(sim, done))
-
-    def send(self, sim: str, action: np.ndarray) -> None:
-        msg = self._twist()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        scale = self.s.max_step * self.s.control_hz  # action -> m/s over one control period
-        msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z = (float(a) * scale for a in action)
-        self.pubs[sim].publish(msg)
-
-    def save(self) -> None:
-        from dac_ros.run_dir import next_checkpoint_step
-
-        path = self.run.save(self.agent, {"path": str(self.run.latest), **self.last_stats})
-        self.next_checkpoint = next_checkpoint_step(self.agent.env_steps, self.s.checkpoint_every)
-        self.get_logger().info(f"checkpoint of {self.agent.env_steps} env steps: {path}")
-        self.run.plot(f"{self.s.task} {self.s.algo} seed {self.s.seed} (dac_learner)")
+    def say(self, lines: list[str]) -> None:
+        for line in lines:
+            self.get_logger().info(line)
 
     def on_stop(self) -> None:
         """SIGINT / SIGTERM: nothing learned is lost."""
         if self.learner is not None:
-            self.save()
+            self.say([self.keeper.save()])
 
     def publish_status(self) -> None:
         from dac_msgs.msg import NamedScalar
 
-        msg = self._status_type()
+        fields, statistics = status_numbers(self.agent, self.learner, self.keeper.last_stats if self.learner else {},
+                                            self.live.rejected)
+        msg = self._status_type(**fields)
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.env_steps = int(self.agent.env_steps)
-        msg.gradient_updates = int(self.agent.td3_steps)
-        evaluations = self.learner.evaluation.rows if self.learner is not None else []
-        msg.eval_success_rate = float(evaluations[-1]["success_rate"]) if evaluations else math.nan
-        msg.eval_env_steps = int(evaluations[-1]["env_steps"]) if evaluations else 0
-        counts = self.learner.counts() if self.learner is not None else {}
-        counts.update({f"rejected_demo_{k}": v for k, v in self.live.rejected.items()})
-        msg.statistics = [NamedScalar(name=k, value=float(v)) for k, v in sorted({**self.last_stats, **counts}.items())
-                          if isinstance(v, (int, float))]
+        msg.statistics = [NamedScalar(name=k, value=v) for k, v in statistics.items()]
         self.status_pub.publish(msg)
 
 

@@ -63,6 +63,77 @@ def stamp_seconds(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+class TeleopCommands:
+    """The recorder's teleop half: the controller pose and clutch in, one displacement command per control
+    tick out (dac_ros.teleop's mapping), and the watchdog that stops the arm the moment the stream goes
+    stale. Every message it takes or sends goes to ``recorder.rec.record`` (into the bag while an episode
+    records)."""
+
+    def __init__(self, recorder: "DemoRecorder", config: TeleopConfig, pose_topic: str, clutch_topic: str,
+                 control_rate: float):
+        from geometry_msgs.msg import PoseStamped, TwistStamped
+        from std_msgs.msg import Bool
+
+        self.node, self.rec, self.topics = recorder, recorder.rec, recorder.topics
+        self.mapper = TeleopMapper(config)
+        self.period = 1.0 / control_rate
+        self.last_command_nonzero = False
+        self._twist = TwistStamped
+        self.pub = recorder.create_publisher(TwistStamped, "delta_twist_cmds", RELIABLE)
+        # Best effort matches both reliable and best-effort device publishers; the depth
+        # absorbs bursts of a 120 Hz stream while a bag write or a reset is under way.
+        recorder.create_subscription(PoseStamped, pose_topic, self.on_pose, POSE_QOS, raw=True)
+        recorder.create_subscription(Bool, clutch_topic, self.on_clutch, CLUTCH_QOS, raw=True)
+        recorder.create_timer(self.period, self.on_tick)
+        recorder.create_timer(WATCHDOG_PERIOD_S, self.on_watchdog)
+
+    def rejections(self) -> dict[str, int]:
+        """The poses refused so far, by reason (into each bag's metadata)."""
+        return {r.name.lower(): n for r, n in self.mapper.rejected.items()}
+
+    def on_pose(self, data: bytes) -> None:
+        msg = self.node.decode(data, "PoseStamped", "pose")
+        if msg is None:
+            return
+        now = time.monotonic()
+        stamp = stamp_seconds(msg.header.stamp) or time.time()  # an unstamped device: use arrival time
+        p, q = msg.pose.position, msg.pose.orientation
+        reason = self.mapper.add_pose(stamp, np.array([p.x, p.y, p.z]), np.array([q.x, q.y, q.z, q.w]),
+                                      received_at=now, frame=msg.header.frame_id)
+        if reason is not None:
+            self.node.log("warning", f"reject-pose-{reason.name}", f"rejected a controller pose: {reason.value}")
+            return
+        self.rec.record(self.topics["pose"], "geometry_msgs/msg/PoseStamped", data)
+
+    def on_clutch(self, data: bytes) -> None:
+        msg = self.node.decode(data, "Bool", "clutch")
+        if msg is None:
+            return
+        self.mapper.set_clutch(bool(msg.data))
+        self.rec.record(self.topics["clutch"], "std_msgs/msg/Bool", data)
+
+    def on_tick(self) -> None:
+        displacement, status = self.mapper.tick(time.monotonic())
+        if status is TickStatus.STALE:
+            self.node.log("warning", "stale", "controller pose stream stale: sending zero displacement")
+        self.publish(displacement)
+
+    def on_watchdog(self) -> None:
+        # Between ticks: the moment the stream goes stale, stop the arm.
+        if self.last_command_nonzero and self.mapper.is_stale(time.monotonic()):
+            self.publish(np.zeros(3))
+
+    def publish(self, displacement: np.ndarray) -> None:
+        msg = self._twist()
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.header.frame_id = "world"
+        velocity = displacement / self.period
+        msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z = (float(v) for v in velocity)
+        self.pub.publish(msg)
+        self.last_command_nonzero = bool(np.any(displacement != 0.0))
+        self.rec.record(self.topics["cmd"], "geometry_msgs/msg/TwistStamped", serialize_message(msg))
+
+
 class DemoRecorder(Node):
     """Maps teleop input to commands and records each episode into its own bag."""
 
@@ -70,20 +141,17 @@ class DemoRecorder(Node):
         super().__init__("demo_recorder")
         from dac_msgs.msg import EpisodeSummary, Transition
         from dac_msgs.srv import ResetEpisode
-        from geometry_msgs.msg import PoseStamped, TwistStamped
+        from geometry_msgs.msg import PoseStamped
         from std_msgs.msg import Bool
         from std_srvs.srv import Trigger
 
         self._types = dict(Transition=Transition, EpisodeSummary=EpisodeSummary, PoseStamped=PoseStamped,
-                           TwistStamped=TwistStamped, Bool=Bool, ResetEpisode=ResetEpisode)
+                           Bool=Bool, ResetEpisode=ResetEpisode)
         values = declare_all(self, PARAMS)
         s = self.s = dataclass_from_params(RecorderSettings(), "", values)
-        self.mapper = TeleopMapper(dataclass_from_params(TeleopConfig(), "", values))
         session = s.session or datetime.now(timezone.utc).strftime("demos_%Y%m%d_%H%M%S")
         session_dir = Path(s.output_dir).expanduser() / session
         session_dir.mkdir(parents=True, exist_ok=True)
-        self.period = 1.0 / s.control_rate
-        self.last_command_nonzero = False
         self.log = KeyedThrottle(self.get_logger(), WARN_EVERY_S)
 
         # Fully resolved (namespace and remapping applied): the names the bag records under.
@@ -93,14 +161,11 @@ class DemoRecorder(Node):
         self.rec = EpisodeRecording(
             session_dir, s, dataclass_from_params(LivenessConfig(), "", values),
             open_writer=lambda path: EpisodeBagWriter(path, storage=s.storage), topics=self.topics,
-            pose_rejections=lambda: {r.name.lower(): n for r, n in self.mapper.rejected.items()},
+            pose_rejections=lambda: self.teleop.rejections(),
             layout_version=LAYOUT_VERSION, first_index=next_episode_index(session_dir), offered_qos=self.offered_qos,
             rules=dataclass_from_params(TransitionRules(), "", values))
-        self.cmd_pub = self.create_publisher(TwistStamped, "delta_twist_cmds", RELIABLE)
-        # Best effort matches both reliable and best-effort device publishers; the depth
-        # absorbs bursts of a 120 Hz stream while a bag write or a reset is under way.
-        self.create_subscription(PoseStamped, s.pose_topic, self.on_pose, POSE_QOS, raw=True)
-        self.create_subscription(Bool, s.clutch_topic, self.on_clutch, CLUTCH_QOS, raw=True)
+        self.teleop = TeleopCommands(self, dataclass_from_params(TeleopConfig(), "", values), s.pose_topic,
+                                     s.clutch_topic, s.control_rate)
         self.create_subscription(Transition, "transition", self.on_transition, TRANSITIONS_QOS, raw=True)
         self.create_subscription(EpisodeSummary, "episode_summary", self.on_summary, RELIABLE, raw=True)
         self.reset_client = self.create_client(ResetEpisode, "reset_episode")
@@ -108,8 +173,6 @@ class DemoRecorder(Node):
         self.create_service(Trigger, "~/start_episode", self.srv_start)
         self.create_service(Trigger, "~/stop_episode", self.srv_stop)
         self.create_service(Trigger, "~/discard_episode", self.srv_discard)
-        self.create_timer(self.period, self.on_tick)
-        self.create_timer(WATCHDOG_PERIOD_S, self.on_watchdog)
         self.create_timer(HOUSEKEEPING_PERIOD_S, self.on_housekeeping)
         self.get_logger().info(
             f"recording into {session_dir} ({s.storage}), operator {s.operator!r}; "
@@ -122,7 +185,7 @@ class DemoRecorder(Node):
         publishers = [p for p in self.get_publishers_info_by_topic(topic) if p.node_name != self.get_name()]
         return TopicQos.from_profile(publishers[0].qos_profile) if publishers else None
 
-    # ------------------------------------------------------------------ teleop input
+    # ------------------------------------------------------------------ what arrives
 
     def decode(self, data: bytes, type_name: str, topic_key: str):
         """The message in ``data``, or None for bytes that are none of ``type_name`` (counted, logged)."""
@@ -131,50 +194,6 @@ class DemoRecorder(Node):
         except Exception as error:  # rclpy's RMWError: the bytes are no CDR of this type
             self.carry_out(self.rec.on_undecodable(topic_key, str(error).splitlines()[0]))
             return None
-
-    def on_pose(self, data: bytes) -> None:
-        msg = self.decode(data, "PoseStamped", "pose")
-        if msg is None:
-            return
-        now = time.monotonic()
-        stamp = stamp_seconds(msg.header.stamp) or time.time()  # an unstamped device: use arrival time
-        p, q = msg.pose.position, msg.pose.orientation
-        reason = self.mapper.add_pose(stamp, np.array([p.x, p.y, p.z]), np.array([q.x, q.y, q.z, q.w]),
-                                      received_at=now, frame=msg.header.frame_id)
-        if reason is not None:
-            self.log("warning", f"reject-pose-{reason.name}", f"rejected a controller pose: {reason.value}")
-            return
-        self.rec.record(self.topics["pose"], "geometry_msgs/msg/PoseStamped", data)
-
-    def on_clutch(self, data: bytes) -> None:
-        msg = self.decode(data, "Bool", "clutch")
-        if msg is None:
-            return
-        self.mapper.set_clutch(bool(msg.data))
-        self.rec.record(self.topics["clutch"], "std_msgs/msg/Bool", data)
-
-    def on_tick(self) -> None:
-        displacement, status = self.mapper.tick(time.monotonic())
-        if status is TickStatus.STALE:
-            self.log("warning", "stale", "controller pose stream stale: sending zero displacement")
-        self.publish_command(displacement)
-
-    def on_watchdog(self) -> None:
-        # Between ticks: the moment the stream goes stale, stop the arm.
-        if self.last_command_nonzero and self.mapper.is_stale(time.monotonic()):
-            self.publish_command(np.zeros(3))
-
-    def publish_command(self, displacement: np.ndarray) -> None:
-        msg = self._types["TwistStamped"]()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.header.frame_id = "world"
-        velocity = displacement / self.period
-        msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z = (float(v) for v in velocity)
-        self.cmd_pub.publish(msg)
-        self.last_command_nonzero = bool(np.any(displacement != 0.0))
-        self.rec.record(self.topics["cmd"], "geometry_msgs/msg/TwistStamped", serialize_message(msg))
-
-    # ------------------------------------------------------------------ simulator output
 
     def on_transition(self, data: bytes) -> None:
         m = self.decode(data, "Transition", "transition")

@@ -6,6 +6,8 @@
   expert, or none yet when they are to arrive live), and only then does the directory
   appear.
 - :func:`open_deployment`: the agent of a checkpoint (``best.pt``, else ``latest.pt``).
+- :class:`RunKeeper`: what a training run writes as it goes (evaluations, checkpoints, the curve);
+  :func:`status_numbers`: what ``training_status`` says.
 - :class:`LiveDemonstrations`: demonstration steps from a topic, checked, assembled into
   episodes and handed to the agent.
 
@@ -14,6 +16,7 @@ into its one-line exit.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -26,7 +29,6 @@ from dac_ros.ros_params import ParameterError, dataclass_from_params
 from dac_ros.settings import problems
 from dac_ros.tasks import train_seed
 from dac_ros.transitions import EpisodeAssembler, StepCheck, TransitionRules
-
 
 
 def demonstrations(s: LearnerSettings) -> list:
@@ -80,6 +82,53 @@ def open_deployment(s: LearnerSettings) -> tuple[Any, Path]:
     run = Run(Path(s.run_dir).expanduser())
     path = Path(s.checkpoint) if s.checkpoint else (run.best if run.best.exists() else run.latest)
     return DACAgent.from_state_dict(load_checkpoint(path)), path
+
+
+class RunKeeper:
+    """What a training run writes as it goes: each new evaluation into the metrics (``best.pt`` when it
+    beats every earlier one), a checkpoint every ``checkpoint_every`` env steps, on a stop and at the
+    end, each with the learning curve. Its methods return the lines to log."""
+
+    def __init__(self, run: Any, agent: Any, learner: OnlineLearner, s: LearnerSettings):
+        from dac_ros.run_dir import next_checkpoint_step
+
+        self.run, self.agent, self.learner, self.s = run, agent, learner, s
+        self.last_stats: dict[str, float] = {}    # the latest updates' statistics (checkpoint rows, the status)
+        self.next_checkpoint = next_checkpoint_step(agent.env_steps, s.checkpoint_every)
+
+    def take_evaluations(self) -> list[str]:
+        lines = []
+        for row in self.learner.evaluation.new_rows:
+            self.run.record_evaluation(self.agent, row)
+            lines.append(f"evaluation at {row['env_steps']} env steps: success {row['success_rate']:.2f}, "
+                         f"return {row['mean_return']:.2f}")
+        self.learner.evaluation.new_rows.clear()
+        return lines
+
+    def save_if_due(self) -> list[str]:
+        return [self.save()] if self.agent.env_steps >= self.next_checkpoint else []
+
+    def save(self) -> str:
+        from dac_ros.run_dir import next_checkpoint_step
+
+        path = self.run.save(self.agent, {"path": str(self.run.latest), **self.last_stats})
+        self.next_checkpoint = next_checkpoint_step(self.agent.env_steps, self.s.checkpoint_every)
+        self.run.plot(f"{self.s.task} {self.s.algo} seed {self.s.seed} (dac_learner)")
+        return f"checkpoint of {self.agent.env_steps} env steps: {path}"
+
+
+def status_numbers(agent: Any, learner: OnlineLearner | None, last_stats: dict[str, float],
+                   demo_rejected: dict[str, int]) -> tuple[dict[str, float], dict[str, float]]:
+    """The ``training_status`` fields (env steps, gradient updates, the latest evaluation) and its named
+    statistics (the latest updates' figures, what was refused and aborted), in either mode."""
+    evaluations = learner.evaluation.rows if learner is not None else []
+    fields = {"env_steps": int(agent.env_steps), "gradient_updates": int(agent.td3_steps),
+              "eval_success_rate": float(evaluations[-1]["success_rate"]) if evaluations else math.nan,
+              "eval_env_steps": int(evaluations[-1]["env_steps"]) if evaluations else 0}
+    counts = learner.counts() if learner is not None else {}
+    counts.update({f"rejected_demo_{k}": v for k, v in demo_rejected.items()})
+    statistics = {k: float(v) for k, v in sorted({**last_stats, **counts}.items()) if isinstance(v, (int, float))}
+    return fields, statistics
 
 
 class LiveDemonstrations:

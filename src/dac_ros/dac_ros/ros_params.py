@@ -66,9 +66,9 @@ def _checked(param: Param, value: Any) -> Any:
     return value
 
 
-def markdown_table(params: Sequence[Param]) -> str:
-    """The parameters as a Markdown table (name, default, description)."""
-    rows = ["| parameter | default | description |", "|---|---|---|"]
+def markdown_table(params: Sequence[Param], first: str = "parameter") -> str:
+    """The parameters as a Markdown table (name, default, description; ``first``: the name column's title)."""
+    rows = [f"| {first} | default | description |", "|---|---|---|"]
     for p in params:
         default = f"`{p.default!r}`" if not isinstance(p.default, str) else f"`\"{p.default}\"`"
         rows.append(f"| `{p.name}` | {default} | {p.description} |")
