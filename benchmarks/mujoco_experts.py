@@ -57,7 +57,7 @@ def train(args: argparse.Namespace) -> int:
 
     from dac_ros.core.agent import DACAgent
     from dac_ros.core.training import LoopConfig, TrainingLoop
-    from dac_ros.run_dir import Run
+    from dac_ros.run_dir import Run, next_checkpoint_step
     from dac_ros.tasks import make_env, train_seed
 
     torch.set_num_threads(1)
@@ -74,18 +74,18 @@ def train(args: argparse.Namespace) -> int:
         run.write_settings({"task": args.task, "seed": args.seed, "agent": agent.config.to_dict()})
     loop_cfg = LoopConfig(total_steps=args.steps, eval_every=10_000, dense_eval_until=0, eval_episodes=10,
                           train_seed=train_seed(args.seed))
-    next_checkpoint = [(agent.env_steps // args.checkpoint_every + 1) * args.checkpoint_every]
-    start = time.time()
+    next_checkpoint = [next_checkpoint_step(agent.env_steps, args.checkpoint_every)]
+    start, start_steps = time.time(), agent.env_steps
 
     def on_episode(row: dict) -> None:
         if agent.env_steps >= next_checkpoint[0]:
             run.save(agent)
-            next_checkpoint[0] += args.checkpoint_every
+            next_checkpoint[0] = next_checkpoint_step(agent.env_steps, args.checkpoint_every)
 
     def on_eval(row: dict) -> None:
         row = {**row, "success_rate": row["mean_return"]}  # best.pt = highest return
         run.record_evaluation(agent, row)
-        rate = agent.env_steps / max(1.0, time.time() - start)
+        rate = (agent.env_steps - start_steps) / max(1.0, time.time() - start)
         print(f"{args.task} {agent.env_steps:>8d} steps  return {row['mean_return']:8.1f}  "
               f"({rate:.0f} steps/s this session)", flush=True)
 

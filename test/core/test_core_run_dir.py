@@ -106,13 +106,17 @@ def test_user_errors_are_one_line_and_leave_no_run_folder(tmp_path, capsys):
         "missing demonstrations": [*TOY, "--demo-source", str(tmp_path / "none.pt"), "--run-dir", str(tmp_path / "a")],
         "bad discount": [*TOY, "--gamma", "2", "--run-dir", str(tmp_path / "b")],
         "zero checkpoint interval": [*TOY, "--checkpoint-every", "0", "--run-dir", str(tmp_path / "c")],
+        "unknown device": [*TOY, "--device", "tpu", "--run-dir", str(tmp_path / "d")],
+        "bc off the cpu": [*TOY, "--algo", "bc", "--device", "cuda", "--run-dir", str(tmp_path / "e")],
     }
+    if not torch.cuda.is_available():
+        cases["cuda on a machine without it"] = [*TOY, "--device", "cuda", "--run-dir", str(tmp_path / "f")]
     for what, argv in cases.items():
         assert main(argv) == 1, what
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("dac_train: error: "), (what, err)
         assert "Traceback" not in err[0]
-    assert not any((tmp_path / name).exists() for name in "abc")
+    assert not any((tmp_path / name).exists() for name in "abcdef")
 
 
 class _Boom:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from dac_ros.core.agent import DACAgent
 from dac_ros.core.config import AgentConfig, TD3Config, variant
@@ -61,6 +62,11 @@ def test_the_plan_reads_every_setting_from_the_parameter_values_and_names_a_bad_
     assert p.record()["agent"]["td3"]["gamma"] == 0.9
     with pytest.raises(ParameterError, match="agent.td3.gamma"):
         plan(tmp_path, **{"agent.td3.gamma": 2.0})
+    with pytest.raises(ParameterError, match="agent.device"):
+        plan(tmp_path, **{"agent.device": "tpu"})
+    if not torch.cuda.is_available():   # a device this machine lacks is refused up front, by name
+        with pytest.raises(ParameterError, match="agent.device 'cuda': this machine has no CUDA device"):
+            plan(tmp_path, **{"agent.device": "cuda"})
 
 
 def test_a_run_directory_is_created_once_ready_and_resumed_with_its_agent(tmp_path):

@@ -131,7 +131,7 @@ class DacLearner(Node):
         if self.s.mode == "deploy":
             from dac_ros.deploy import PolicyDriver
 
-            self.agent, path = open_deployment(self.s)
+            self.agent, path = open_deployment(self.plan)
             self.driver = PolicyDriver(lambda obs: self.agent.act(obs, explore=False), self.sims, self.plan.check,
                                        self.s.command_timeout, time.monotonic())
             self.get_logger().info(f"deploying {path} on {self.sims}")

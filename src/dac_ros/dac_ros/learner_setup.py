@@ -59,7 +59,7 @@ def open_training(plan: "LearnerPlan", say: Callable[[str], None]) -> tuple[Any,
     run = Run(Path(s.run_dir).expanduser())
     if run.latest.exists():
         run, checkpoint = Run.open(run.path, resume=True)
-        agent = DACAgent.from_state_dict(checkpoint)
+        agent = DACAgent.from_state_dict(checkpoint, device=plan.agent.device)   # where it runs now
         agent.end_episode()  # the episode in progress at the checkpoint is not continued
         say(f"resuming {run.latest} at {agent.env_steps} env steps (agent settings from it)")
     else:
@@ -74,14 +74,15 @@ def open_training(plan: "LearnerPlan", say: Callable[[str], None]) -> tuple[Any,
     return agent, run, learner
 
 
-def open_deployment(s: LearnerSettings) -> tuple[Any, Path]:
-    """The agent to deploy and the checkpoint it came from."""
+def open_deployment(plan: "LearnerPlan") -> tuple[Any, Path]:
+    """The agent to deploy (on the plan's ``agent.device``) and the checkpoint it came from."""
     from dac_ros.core.agent import DACAgent
     from dac_ros.run_dir import Run, load_checkpoint
 
+    s = plan.settings
     run = Run(Path(s.run_dir).expanduser())
     path = Path(s.checkpoint) if s.checkpoint else (run.best if run.best.exists() else run.latest)
-    return DACAgent.from_state_dict(load_checkpoint(path)), path
+    return DACAgent.from_state_dict(load_checkpoint(path), device=plan.agent.device), path
 
 
 class RunKeeper:
@@ -199,6 +200,12 @@ class LearnerPlan:
         bad = problems(agent, "agent.")
         if bad:
             raise ParameterError(f"parameter {bad[0]}")
+        from dac_ros.core.device import resolve_device
+
+        try:
+            resolve_device(agent.device)
+        except ValueError as error:
+            raise ParameterError(f"parameter agent.{error}") from None
         rules = dataclass_from_params(TransitionRules(), "", values)
         check = StepCheck.for_task(s.task, observation_layout(s.task).dim, ACTION_DIM, rules.frame_id)
         return cls(s, loop, dataclass_from_params(LivenessConfig(), "", values), agent, check,

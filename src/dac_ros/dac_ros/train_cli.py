@@ -93,6 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="continue the run in RUN_DIR from its latest checkpoint (its settings are kept)")
     run.add_argument("--checkpoint-every", type=int, default=5000, help="env steps between checkpoints")
     run.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    run.add_argument("--device", default=agent.device, help=AgentConfig.__dataclass_fields__["device"].metadata["help"]
+                     + " (DAC and its variants; bc runs on the CPU)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -121,7 +123,7 @@ def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
         assert args.algo in VARIANTS
         base = AgentConfig(subsampling=subsampling, normalize_observations=args.normalize_obs,
                            keep_idle_expert_steps=args.keep_idle, start_steps=args.start_steps, schedule=args.schedule,
-                           updates_per_step=args.updates_per_step,
+                           updates_per_step=args.updates_per_step, device=args.device,
                            td3=TD3Config(actor_hidden=hidden, critic_hidden=hidden,
                                          critic_layer_norm=args.critic_layer_norm, gamma=args.gamma),
                            discriminator=DiscriminatorConfig(
@@ -183,6 +185,8 @@ def _train(args: argparse.Namespace, state: dict[str, Any]) -> int:
         settings = run.settings()
         if args.steps is not None:
             settings["loop"]["total_steps"] = args.steps
+        if "agent" in settings:
+            settings["agent"]["device"] = args.device   # where it runs now, not where it ran before
     else:
         settings, checkpoint = resolve_settings(args), None
         run = Run(Path(args.run_dir) if args.run_dir else default_run_dir(settings))
@@ -191,6 +195,15 @@ def _train(args: argparse.Namespace, state: dict[str, Any]) -> int:
     loop_cfg = LoopConfig(**settings["loop"])
     agent_cfg = AgentConfig.from_dict(settings["agent"]) if "agent" in settings else None
     bad = problems(loop_cfg) + (problems(agent_cfg) if agent_cfg is not None else [])
+    if agent_cfg is not None and not bad:
+        from dac_ros.core.device import resolve_device
+
+        try:
+            resolve_device(agent_cfg.device)   # before anything is loaded: this machine has the device
+        except ValueError as error:
+            bad.append(str(error))
+    if settings["algo"] == "bc" and args.device != "cpu":
+        bad.append(f"--device {args.device}: bc runs on the CPU")
     if settings["checkpoint_every"] <= 0:
         bad.append(f"checkpoint_every = {settings['checkpoint_every']}: must be > 0")
     if bad:
@@ -218,7 +231,7 @@ def _train(args: argparse.Namespace, state: dict[str, Any]) -> int:
             obs_dim, act_dim, BCConfig(**tuple_fields(settings["bc"])), demos,
             subsampling=demos_cfg["subsampling"], seed=settings["seed"])
     elif checkpoint is not None:
-        agent = DACAgent.from_state_dict(checkpoint)
+        agent = DACAgent.from_state_dict(checkpoint, device=args.device)
         agent.end_episode()  # an episode in progress at the checkpoint is not continued
     else:
         agent = DACAgent(obs_dim, act_dim, agent_cfg, demos, settings["seed"])

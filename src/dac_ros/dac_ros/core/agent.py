@@ -31,6 +31,7 @@ from dac_ros.core.absorbing import Transitions, absorbing_state, add_indicator, 
 from dac_ros.core.buffers import TransitionBuffer
 from dac_ros.core.checkpoint import agent_state, load_agent_state
 from dac_ros.core.config import AgentConfig
+from dac_ros.core.device import resolve_device
 from dac_ros.core.discriminator import AdversarialReward
 from dac_ros.core.episodes import Episode
 from dac_ros.core.normalization import ObservationNormalizer
@@ -70,16 +71,18 @@ class DACAgent:
                  expert_episodes: Sequence[Episode] | None = None, seed: int = 0):
         self.config = config = AgentConfig() if config is None else config
         self.obs_dim, self.act_dim, self.seed = int(obs_dim), int(act_dim), int(seed)
-        self.generator = torch.Generator().manual_seed(seed)
+        self.device = resolve_device(config.device)
+        self.generator = torch.Generator().manual_seed(seed)   # on the CPU: the same draws on every device
         self.rng = np.random.default_rng(seed)
         wrapped = self.obs_dim + 1
-        self.td3 = TD3(wrapped, act_dim, config.td3, config.absorbing, self.generator)
-        self.reward_model = AdversarialReward(wrapped, act_dim, config, self.generator) if config.imitation else None
+        self.td3 = TD3(wrapped, act_dim, config.td3, config.absorbing, self.generator, self.device)
+        self.reward_model = AdversarialReward(wrapped, act_dim, config, self.generator, self.device) \
+            if config.imitation else None
         self.normalizer: ObservationNormalizer | None = None
         self.expert: TransitionBuffer | None = None
         if expert_episodes:
             self.add_expert_episodes(expert_episodes)
-        self.replay = TransitionBuffer(wrapped, act_dim, config.replay_capacity, self.generator)
+        self.replay = TransitionBuffer(wrapped, act_dim, config.replay_capacity, self.generator, self.device)
 
         self.env_steps = 0  # environment steps observed
         self.episodes = 0  # episodes ended
@@ -123,7 +126,7 @@ class DACAgent:
             data = self.normalizer.transitions(data)
         old = None if first else self.expert.state_dict()["data"]
         kept = 0 if old is None else old.shape[0]
-        self.expert = TransitionBuffer(self.obs_dim + 1, self.act_dim, kept + data.size, self.generator)
+        self.expert = TransitionBuffer(self.obs_dim + 1, self.act_dim, kept + data.size, self.generator, self.device)
         if old is not None:
             self.expert.load_state_dict({"data": old, "next": kept, "capacity": self.expert.capacity})
         self.expert.add(data)
@@ -192,7 +195,7 @@ class DACAgent:
         wrapped = add_indicator(np.asarray(obs, np.float32)[None])
         if self.normalizer is not None:
             wrapped = self.normalizer(wrapped)
-        action = self.td3.actor(torch.from_numpy(wrapped))[0].numpy()
+        action = self.td3.actor(torch.from_numpy(wrapped).to(self.device))[0].cpu().numpy()
         if explore:
             noise = self.rng.normal(0.0, self.config.td3.exploration_noise, self.act_dim)
             action = np.clip(action + noise, -1.0, 1.0)
@@ -256,20 +259,24 @@ class DACAgent:
         assert self.reward_model is not None and self.expert is not None
         n = self.config.discriminator.batch_size
         policy, expert = self.replay.sample(n), self.expert.sample(n)
-        return self.reward_model.train_step(policy, expert, torch.rand(n, generator=self.generator))
+        return self.reward_model.train_step(policy, expert, self._draw(torch.rand(n, generator=self.generator)))
 
     def _td3_step(self) -> dict[str, torch.Tensor]:
         n = self.config.td3.batch_size
         batch = self.replay.sample(n)
-        target_noise = torch.randn((n, self.act_dim), generator=self.generator)
+        target_noise = self._draw(torch.randn((n, self.act_dim), generator=self.generator))
         rewards = batch.rewards if self.reward_model is None else self.reward_model.rewards(batch)
         return self.td3.train_step(batch, rewards, target_noise)
+
+    def _draw(self, cpu_draw: torch.Tensor) -> torch.Tensor:
+        """A draw from the CPU generator, on the agent's device."""
+        return cpu_draw if self.device.type == "cpu" else cpu_draw.to(self.device, non_blocking=True)
 
     @torch.no_grad()
     def absorbing_values(self) -> dict[str, float]:
         """The learned value and reward of the absorbing state, ``Q1(s_a, 0)`` and ``r(s_a, 0)``."""
-        s_a = torch.from_numpy(absorbing_state(self.obs_dim))[None]
-        zero = torch.zeros(1, self.act_dim)
+        s_a = torch.from_numpy(absorbing_state(self.obs_dim))[None].to(self.device)
+        zero = torch.zeros(1, self.act_dim, device=self.device)
         out = {"absorbing_q": float(self.td3.critic.q1(torch.cat([s_a, zero], dim=1))[0])}
         if self.reward_model is not None:
             out["absorbing_reward"] = self.reward_model.absorbing_reward(s_a, zero)
@@ -286,9 +293,12 @@ class DACAgent:
         load_agent_state(self, state)
 
     @classmethod
-    def from_state_dict(cls, state: dict[str, Any]) -> "DACAgent":
-        """A new agent built from a checkpoint alone (the expert buffer comes from the checkpoint)."""
-        agent = cls(state["obs_dim"], state["act_dim"], AgentConfig.from_dict(state["config"]), None,
-                    state["seed"])
+    def from_state_dict(cls, state: dict[str, Any], device: str | None = None) -> "DACAgent":
+        """A new agent built from a checkpoint alone (the expert buffer comes from the checkpoint), on
+        ``device`` (default: the checkpoint's setting)."""
+        config = AgentConfig.from_dict(state["config"])
+        if device is not None:
+            config.device = device
+        agent = cls(state["obs_dim"], state["act_dim"], config, None, state["seed"])
         agent.load_state_dict(state)
         return agent

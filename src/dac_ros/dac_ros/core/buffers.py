@@ -43,9 +43,11 @@ class TransitionBuffer:
         act_dim: action size.
         capacity: maximum number of transitions; the oldest are overwritten.
         generator: the source of randomness for :meth:`sample`.
+        device: where :meth:`sample` puts its minibatches.
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, capacity: int, generator: torch.Generator):
+    def __init__(self, obs_dim: int, act_dim: int, capacity: int, generator: torch.Generator,
+                 device: torch.device | str = "cpu"):
         if capacity < 1:
             raise ValueError("capacity must be positive")
         self.obs_dim, self.act_dim, self.capacity = obs_dim, act_dim, int(capacity)
@@ -55,6 +57,7 @@ class TransitionBuffer:
         self._size = 0
         self._next = 0
         self.generator = generator
+        self.device = torch.device(device)   # where sampled minibatches go (the rows stay in host memory)
 
     def __len__(self) -> int:
         return self._size
@@ -88,7 +91,8 @@ class TransitionBuffer:
         if self._size == 0:
             raise RuntimeError("cannot sample from an empty buffer")
         index = torch.randint(self._size, (batch_size,), generator=self.generator)
-        return self._split(self._data.index_select(0, index))
+        rows = self._data.index_select(0, index)
+        return self._split(rows if self.device.type == "cpu" else rows.to(self.device, non_blocking=True))
 
     def all(self) -> Batch:
         """Every stored transition (in storage order)."""

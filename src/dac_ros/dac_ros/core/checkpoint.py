@@ -57,7 +57,7 @@ def load_agent_state(agent: "DACAgent", state: dict[str, Any]) -> None:
         agent.normalizer = ObservationNormalizer.from_state_dict(state["normalizer"])
     if "expert" in state:
         agent.expert = TransitionBuffer(agent.obs_dim + 1, agent.act_dim, int(state["expert"]["capacity"]),
-                                        agent.generator)
+                                        agent.generator, agent.device)
         agent.expert.load_state_dict(state["expert"])
     if "replay" in state:
         agent.replay.load_state_dict(state["replay"])

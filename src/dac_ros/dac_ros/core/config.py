@@ -12,6 +12,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from dac_ros.core.device import device_name
 from dac_ros.settings import all_positive, documented, non_negative, one_of, positive, tuple_fields, unit_interval
 
 RewardKind = Literal["dac", "gail", "logd", "env"]
@@ -82,6 +83,10 @@ class AgentConfig:
                                        "it had steps (paper); step: updates_per_step of each per env step")
     updates_per_step: float = documented(1.0, "with schedule=step: discriminator and TD3 steps per environment step", check=positive)
     replay_capacity: int = documented(1_000_000, "policy replay buffer size in transitions", check=positive)
+    device: str = documented("cpu", "torch device of the networks and their updates: cpu, cuda, cuda:N, or auto "
+                                    "(CUDA where this machine has it); draws come from the CPU generator either "
+                                    "way, so a seed gives the same draws on every device. Not a learning setting: "
+                                    "a resumed run takes the device given now", check=device_name)
     td3: TD3Config = field(default_factory=TD3Config, metadata={"help": "TD3 settings"})
     discriminator: DiscriminatorConfig = field(default_factory=DiscriminatorConfig,
                                                metadata={"help": "discriminator settings"})

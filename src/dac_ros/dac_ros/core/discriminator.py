@@ -15,6 +15,7 @@ import torch
 from dac_ros.core import losses
 from dac_ros.core.buffers import Batch
 from dac_ros.core.config import AgentConfig
+from dac_ros.core.device import to_cpu
 from dac_ros.core.networks import DISCRIMINATORS, MLPDiscriminator, adam
 
 
@@ -25,13 +26,16 @@ class AdversarialReward:
         obs_dim: the network's observation size (indicator included).
         act_dim: action size.
         config: the agent's settings (``discriminator``, ``reward``, ``absorbing``, ``td3.gamma``).
-        generator: draws the initial weights.
+        generator: draws the initial weights (on the CPU, whatever the device).
+        device: where the network lives and trains.
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, config: AgentConfig, generator: torch.Generator):
+    def __init__(self, obs_dim: int, act_dim: int, config: AgentConfig, generator: torch.Generator,
+                 device: torch.device | str = "cpu"):
         disc = config.discriminator
         self.reward_kind, self.absorbing, self.penalty = config.reward, config.absorbing, disc.gradient_penalty
-        self.network = DISCRIMINATORS[disc.kind](obs_dim, act_dim, disc.hidden, generator, config.td3.gamma)
+        self.network = DISCRIMINATORS[disc.kind](obs_dim, act_dim, disc.hidden, generator,
+                                                 config.td3.gamma).to(device)
         params = list(self.network.parameters())
         self.optimizer = adam(params, disc.lr) if params else None
         #: Train the MLP discriminator with its hand-written gradients (same step as autograd's, faster).
@@ -59,7 +63,7 @@ class AdversarialReward:
     @torch.no_grad()
     def absorbing_reward(self, absorbing_state: torch.Tensor, zero_action: torch.Tensor) -> float:
         """``r(s_a, 0)`` with ``s' = s_a``: ``absorbing_state (1, obs_dim)``, ``zero_action (1, act_dim)``."""
-        logit = self.network(absorbing_state, zero_action, absorbing_state, torch.ones(1))
+        logit = self.network(absorbing_state, zero_action, absorbing_state, torch.ones(1, device=zero_action.device))
         return float(losses.reward_from_logits(logit, self.reward_kind)[0])
 
     def train_step(self, policy: Batch, expert: Batch, alpha: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -88,7 +92,7 @@ class AdversarialReward:
         (scalars; only ``total`` carries a gradient). The penalty is taken over the inputs the logit
         depends on (the network's ``penalty_inputs``: ``(s, a)``, or ``(s, s')`` for AIRL), jointly."""
         lam, fields = self.penalty, self.network.penalty_inputs
-        gp = torch.zeros(())
+        gp = torch.zeros((), device=policy.obs.device)
         policy_logits, expert_logits = self.logits(policy), self.logits(expert)
         if lam > 0:
             mixed = losses.interpolate([*(getattr(expert, f) for f in fields), self.next_weight(expert)],
@@ -108,7 +112,7 @@ class AdversarialReward:
         state = {"discriminator": self.network.state_dict()}
         if self.optimizer is not None:
             state["discriminator_optimizer"] = self.optimizer.state_dict()
-        return state
+        return to_cpu(state)
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore what :meth:`state_dict` wrote (entries it lacks are left as they are)."""

@@ -23,7 +23,7 @@ def smoothed_target_action(next_action: torch.Tensor, noise_std: float, noise_cl
     ``(B, act_dim)`` to use (drawn here from ``generator`` when not given).
     """
     if noise is None:
-        noise = torch.randn(next_action.shape, generator=generator, dtype=next_action.dtype)
+        noise = torch.randn(next_action.shape, generator=generator, dtype=next_action.dtype).to(next_action.device)
     noise = noise * noise_std
     return (next_action + noise.clamp(-noise_clip, noise_clip)).clamp(-1.0, 1.0)
 

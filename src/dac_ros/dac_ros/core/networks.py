@@ -321,7 +321,7 @@ class FixedDiscriminator(nn.Module):
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor | None = None,
                 next_weight: torch.Tensor | None = None) -> torch.Tensor:
-        return torch.zeros(obs.shape[0], dtype=obs.dtype)
+        return torch.zeros(obs.shape[0], dtype=obs.dtype, device=obs.device)
 
 
 DISCRIMINATORS: dict[str, type[nn.Module]] = {

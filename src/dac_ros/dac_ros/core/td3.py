@@ -16,6 +16,7 @@ import torch
 from dac_ros.core import losses
 from dac_ros.core.buffers import Batch
 from dac_ros.core.config import TD3Config
+from dac_ros.core.device import to_cpu
 from dac_ros.core.networks import Actor, TwinCritic, adam
 
 #: The entries of a checkpoint that :meth:`TD3.state_dict` fills.
@@ -30,14 +31,16 @@ class TD3:
         act_dim: action size; actions live in ``[-1, 1]``.
         config: the TD3 settings.
         absorbing: the transitions use DAC's absorbing states (see :func:`dac_ros.core.losses.td3_target`).
-        generator: draws the initial weights.
+        generator: draws the initial weights (on the CPU, whatever the device).
+        device: where the networks live and train.
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, config: TD3Config, absorbing: bool, generator: torch.Generator):
+    def __init__(self, obs_dim: int, act_dim: int, config: TD3Config, absorbing: bool, generator: torch.Generator,
+                 device: torch.device | str = "cpu"):
         self.config, self.absorbing = config, absorbing
-        self.actor = Actor(obs_dim, act_dim, config.actor_hidden, generator, config.orthogonal_init)
+        self.actor = Actor(obs_dim, act_dim, config.actor_hidden, generator, config.orthogonal_init).to(device)
         self.critic = TwinCritic(obs_dim + act_dim, config.critic_hidden, generator,
-                                 orthogonal=config.orthogonal_init, layer_norm=config.critic_layer_norm)
+                                 orthogonal=config.orthogonal_init, layer_norm=config.critic_layer_norm).to(device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_optimizer = adam(list(self.actor.parameters()), config.actor_lr)
@@ -112,7 +115,7 @@ class TD3:
 
     def state_dict(self) -> dict[str, Any]:
         """The networks' and optimisers' states under :data:`STATE_KEYS` (counters are the caller's)."""
-        return {name: getattr(self, name).state_dict() for name in STATE_KEYS}
+        return {name: to_cpu(getattr(self, name).state_dict()) for name in STATE_KEYS}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         for name in STATE_KEYS:
