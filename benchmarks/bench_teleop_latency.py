@@ -1,6 +1,7 @@
 """Teleop latency: a key press in keyboard_teleop's terminal -> the recorder's command.
 
     source tools/env.sh && python benchmarks/bench_teleop_latency.py [--presses 120] [--rates 10 50]
+        [--fixed-tick-rate 10] [--unfiltered-rate 50]
 
 For each control rate, the real nodes run as processes: kuka_sim (realtime, at
 that control_hz), demo_recorder (control_rate the same) and keyboard_teleop
@@ -9,8 +10,9 @@ into. Each press of a motion key is timed from the write to the terminal to
 
 - the first ``controller_pose`` that moved (its header stamp): the keyboard's share;
 - the first non-zero ``delta_twist_cmds`` (its header stamp): the whole path,
-  including the wait for the recorder's next control tick (on average half a
-  period) and its low-pass filter and deadband;
+  including the recorder's low-pass filter and deadband, and, with
+  ``onset_command`` false (the fixed-tick row), the wait for its next control
+  tick (on average half a period);
 
 then ``k`` stops the motion, the recorder's filter settles, and a seeded
 random pause spreads the next press over the tick phase. The episode is kept
@@ -65,7 +67,7 @@ def percentile(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values), q))
 
 
-def measure(rate: float, filtered: bool, presses: int, seed: int, tmp: Path) -> dict:
+def measure(rate: float, filtered: bool, onset: bool, presses: int, seed: int, tmp: Path) -> dict:
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from rclpy.qos import QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
     from std_msgs.msg import Bool
@@ -73,14 +75,15 @@ def measure(rate: float, filtered: bool, presses: int, seed: int, tmp: Path) -> 
     from ros_harness import RosClient
 
     rng = random.Random(seed)
-    tag = f"{rate:g}Hz" + ("" if filtered else "_unfiltered")
+    tag = f"{rate:g}Hz" + ("" if filtered else "_unfiltered") + ("" if onset else "_fixed_tick")
     master, slave = pty.openpty()
     procs = [
         start("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=realtime", "-p", f"control_hz:={rate}",
               "-p", f"substeps:={max(1, round(240 / rate))}", "-p", "max_episode_steps:=1000000",
               log=tmp / f"sim_{tag}.log"),
         start("dac_ros", "demo_recorder", "--ros-args", "-p", f"output_dir:={tmp}", "-p", f"session:=latency_{tag}",
-              "-p", f"control_rate:={rate}", *([] if filtered else ["-p", "smoothing_tau:=0.0", "-p", "deadband:=0.0"]),
+              "-p", f"control_rate:={rate}", "-p", f"onset_command:={str(onset).lower()}",
+              *([] if filtered else ["-p", "smoothing_tau:=0.0", "-p", "deadband:=0.0"]),
               log=tmp / f"rec_{tag}.log"),
         start("dac_ros", "keyboard_teleop", "--ros-args", "-p", "keys.mode:=toggle", log=tmp / f"kb_{tag}.log",
               stdin=slave),
@@ -137,7 +140,8 @@ def measure(rate: float, filtered: bool, presses: int, seed: int, tmp: Path) -> 
             stop(proc)
         os.close(master)
     ms = lambda values: [1000.0 * v for v in values]  # noqa: E731
-    return {"control_rate": rate, "recorder_filter": filtered, "presses": presses, "key_to_pose_ms": ms(to_pose),
+    return {"control_rate": rate, "recorder_filter": filtered, "onset_command": onset, "presses": presses,
+            "key_to_pose_ms": ms(to_pose),
             "key_to_command_ms": ms(to_command)}
 
 
@@ -146,6 +150,9 @@ def main() -> None:
     parser.add_argument("--presses", type=int, default=120)
     parser.add_argument("--rates", type=float, nargs="+", default=[10.0, 50.0],
                         help="control rates (Hz) of the simulator and the recorder to measure at")
+    parser.add_argument("--fixed-tick-rate", type=float, default=10.0,
+                        help="also measure at this rate with onset_command false: every command waits for the "
+                             "tick (0: don't)")
     parser.add_argument("--unfiltered-rate", type=float, default=50.0,
                         help="also measure at this rate with the recorder's filter and deadband off (0: don't)")
     parser.add_argument("--seed", type=int, default=0)
@@ -153,14 +160,18 @@ def main() -> None:
     load_before = os.getloadavg()[0]
     results = []
     with tempfile.TemporaryDirectory() as tmp:
-        runs = [(rate, True) for rate in args.rates] + ([(args.unfiltered_rate, False)] if args.unfiltered_rate else [])
-        for rate, filtered in runs:
-            results.append(measure(rate, filtered, args.presses, args.seed, Path(tmp)))
+        runs = [(rate, True, True) for rate in args.rates] \
+            + ([(args.fixed_tick_rate, True, False)] if args.fixed_tick_rate else []) \
+            + ([(args.unfiltered_rate, False, True)] if args.unfiltered_rate else [])
+        for rate, filtered, onset in runs:
+            results.append(measure(rate, filtered, onset, args.presses, args.seed, Path(tmp)))
             r = results[-1]
-            print(f"{rate:g} Hz, filter {'on' if filtered else 'off'}: key->pose median {statistics.median(r['key_to_pose_ms']):.1f} ms, "
+            print(f"{rate:g} Hz, filter {'on' if filtered else 'off'}, {'onset' if onset else 'fixed tick'}: "
+                  f"key->pose median {statistics.median(r['key_to_pose_ms']):.1f} ms, "
                   f"key->command median {statistics.median(r['key_to_command_ms']):.1f} ms", flush=True)
     load_after = os.getloadavg()[0]
-    rows = [[f"{r['control_rate']:g} Hz", "default" if r["recorder_filter"] else "off", r["presses"],
+    rows = [[f"{r['control_rate']:g} Hz", "at once" if r["onset_command"] else "next tick",
+             "default" if r["recorder_filter"] else "off", r["presses"],
              f"{statistics.median(r['key_to_pose_ms']):.1f}", f"{percentile(r['key_to_pose_ms'], 99):.1f}",
              f"{statistics.median(r['key_to_command_ms']):.1f}", f"{percentile(r['key_to_command_ms'], 99):.1f}",
              f"{500.0 / r['control_rate']:.0f}"] for r in results]
@@ -172,13 +183,23 @@ def main() -> None:
         "(`smoothing_tau` 0.02 s) and deadband (0.5 mm); seeded random pauses between presses spread them "
         "over the control tick's phase; one long episode, so no bag is closed while timing). "
         f"Load average (1 min) at start / end: {load_before:.1f} / {load_after:.1f} on a shared machine.\n\n"
-        + markdown_table(["control rate", "recorder filter + deadband", "presses", "key->pose median (ms)", "key->pose p99 (ms)",
+        + markdown_table(["control rate", "first command of a motion", "recorder filter + deadband", "presses", "key->pose median (ms)", "key->pose p99 (ms)",
                           "key->command median (ms)", "key->command p99 (ms)", "half a tick (ms)"], rows)
-        + "\n\nThe command can only leave at the recorder's next control tick, so the whole path is the "
-        "keyboard's share, plus the filter and deadband (the filtered position must move 0.5 mm: about "
-        "15-20 ms at 0.1 m/s; the row with both off shows what they cost), plus a wait for the tick that "
-        "averages half a period.")
-    path = write_section("teleop_latency", "Teleop latency: key press to command", body,
+        + "\n\nWith `onset_command` (the default, \"at once\"), a motion from rest is sent as soon as the "
+        "filtered pose passes the deadband, and the recorder's ticks count from then: the path is the "
+        "keyboard's share plus the filter and deadband (the filtered position must move 0.5 mm: about "
+        "15-20 ms at 0.1 m/s; the row with both off shows what they cost). With it off (\"next tick\"), the "
+        "command waits for the recorder's next control tick as well, half a period on average.")
+    def median_of(key: str, **match) -> str:
+        found = [r for r in results if all(r[k] == v for k, v in match.items())]
+        return f"{statistics.median(found[0][key]):.1f}" if found else "n/a"
+
+    rate = args.rates[0]
+    headline = (f"key->command median {median_of('key_to_command_ms', control_rate=rate, recorder_filter=True, onset_command=True)} ms "
+                f"at {rate:g} Hz, {median_of('key_to_command_ms', control_rate=args.fixed_tick_rate, onset_command=False)} ms "
+                f"waiting for the tick; key->pose median "
+                f"{median_of('key_to_pose_ms', control_rate=rate, recorder_filter=True, onset_command=True)} ms")
+    path = write_section("teleop_latency", "Teleop latency: key press to command", body, headline=headline,
                          raw={"runs": results, "load_average_at_start": load_before,
                               "load_average_at_end": load_after, "seed": args.seed})
     print(f"wrote {path}")

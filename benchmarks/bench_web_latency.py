@@ -11,8 +11,8 @@ page's key event (its ``timeStamp``, which the page logs with every input change
 - the first ``controller_pose`` that moved (its header stamp): the page's and web_teleop's
   share (the page's handling, the websocket, the node's 100 Hz pose stream);
 - the first non-zero ``delta_twist_cmds`` (its header stamp): the whole path, including the
-  wait for the recorder's next control tick (half a period on average, which bounds the
-  latency from below) and its low-pass filter and deadband;
+  recorder's low-pass filter and deadband (its ``onset_command`` default sends a motion
+  from rest at once; the terminal benchmark measures the fixed tick beside it);
 
 and the page's own share (the event to its websocket send). Then the key is released,
 the recorder's filter settles, and a seeded random pause spreads the next press over the
@@ -178,10 +178,10 @@ def main() -> None:
         + markdown_table(["control rate", "presses", "event->send median (ms)", "event->send p99 (ms)",
                           "event->pose median (ms)", "event->pose p99 (ms)", "event->command median (ms)",
                           "event->command p99 (ms)", "half a tick (ms)"], rows)
-        + "\n\nThe command can only leave at the recorder's next control tick (10 Hz by default), which "
-        "bounds the whole path from below: it is the page's and the node's share, plus the filter and deadband "
-        "(about 15-20 ms at 0.1 m/s), plus a wait for the tick that averages half a period. Compare the "
-        "terminal's `keyboard_teleop` in the teleop latency section.")
+        + "\n\nThe recorder sends a motion from rest at once (`onset_command`, its default) and counts its "
+        "ticks from then, so the whole path is the page's and the node's share plus the filter and deadband "
+        "(about 15-20 ms at 0.1 m/s). Compare the terminal's `keyboard_teleop` in the teleop latency section, "
+        "which also measures the fixed tick, where every command waits half a period more on average.")
     path = write_section("web_latency", "Browser teleop latency: page event to command", body,
                          raw={"runs": results, "load_average_at_start": load_before,
                               "load_average_at_end": load_after, "seed": args.seed}, headline=headline)

@@ -127,3 +127,61 @@ def test_watchdog_zeroes_the_command_once_the_stream_stops(recorder):
     # ticks within the stale timeout (0.1 s: 2 ticks, and one more in flight), then only zeros follow.
     assert first_zero <= 3, f"{first_zero} moving commands after the stream stopped"
     assert all(np.linalg.norm(v) < 1e-9 for v in after[first_zero:])
+
+
+@pytest.mark.parametrize("onset", [True, False])
+def test_a_motion_from_rest_is_sent_at_once_or_on_the_next_tick(node_process, ros_client, tmp_path, onset):
+    """With a 2 s tick the two rules are seconds apart, so the command stamps tell them apart on any load:
+    onset_command sends the first command of a motion when the pose moves, not at the next tick."""
+    from geometry_msgs.msg import PoseStamped, TwistStamped
+    from rclpy.qos import QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
+    from std_msgs.msg import Bool
+
+    period = 2.0
+    proc = node_process("dac_ros", "demo_recorder", "--ros-args", "-p", f"output_dir:={tmp_path}",
+                        "-p", f"control_rate:={1 / period}", "-p", "smoothing_tau:=0.0", "-p", "auto_start:=false",
+                        "-p", f"onset_command:={str(onset).lower()}", "-p", "stale_timeout:=5.0")
+    node = ros_client.node
+    stamps: list[tuple[float, float]] = []   # (command stamp, |velocity|)
+    node.create_subscription(TwistStamped, "delta_twist_cmds", lambda m: stamps.append(
+        (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, math.hypot(m.twist.linear.x, m.twist.linear.y,
+                                                                        m.twist.linear.z))),
+        QoSProfile(depth=50, reliability=QoSReliabilityPolicy.RELIABLE))
+    pose_pub = node.create_publisher(PoseStamped, "controller_pose", qos_profile_sensor_data)
+    clutch_pub = node.create_publisher(Bool, "controller_clutch", QoSProfile(depth=10,
+                                                                            reliability=QoSReliabilityPolicy.RELIABLE))
+
+    def send(x: float) -> None:
+        msg = PoseStamped()
+        t = time.time()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), int((t % 1) * 1e9)
+        msg.pose.position.x, msg.pose.orientation.w = float(x), 1.0
+        pose_pub.publish(msg)
+
+    assert ros_client.spin_until(lambda: pose_pub.get_subscription_count() > 0
+                                 and clutch_pub.get_subscription_count() > 0, timeout=40), proc.log()
+    for _ in range(3):
+        clutch_pub.publish(Bool(data=True))
+        send(0.0)
+        ros_client.spin_for(0.05)
+    # A still hand until a tick has been seen after the clutch and the first pose: the arm is at rest.
+    seen = len(stamps)
+    assert ros_client.spin_until(lambda: len(stamps) > seen + 1, timeout=30, step=0.02), proc.log()
+    last_tick = stamps[-1][0]
+    assert stamps[-1][1] == 0.0
+    x = 0.0
+    while not any(v > 0 for _, v in stamps):        # then move at 0.1 m/s until a command moves the arm
+        x += 0.001
+        send(x)
+        ros_client.spin_for(0.01)
+        assert x < 1.0, proc.log()
+    first = next(t for t, v in stamps if v > 0)
+    if onset:
+        assert first - last_tick < period / 2, (first - last_tick, stamps)   # at once (about 10 ms in)
+    else:
+        assert first - last_tick > period / 2, (first - last_tick, stamps)   # on the next tick, 2 s later
+    # Either way, one command per tick afterwards: the onset re-phases the ticks, it adds no burst.
+    ros_client.spin_until(lambda: len([t for t, _ in stamps if t > first]) >= 2, timeout=15)
+    later = [t for t, _ in stamps if t >= first]
+    assert len(later) >= 3 and all(b - a > period / 2 for a, b in zip(later, later[1:])), later
+    assert proc.stop() == 0, proc.log()

@@ -66,6 +66,23 @@ def test_deadband_suppresses_jitter_but_slow_motion_accumulates():
     assert np.allclose(sent, [0.0, 0.002, 0.0, 0.002, 0.0], atol=1e-12)
 
 
+def test_moved_says_whether_the_tick_would_send_a_displacement_and_changes_nothing():
+    m = mapper(deadband=0.001)
+    assert not m.moved(0.0)                                   # no stream yet
+    m.add_pose(0.00, [0.0, 0.0, 0.0], UNIT_Q)
+    m.add_pose(0.01, [0.005, 0.0, 0.0], UNIT_Q)
+    assert not m.moved(0.01)                                  # clutch released
+    m.set_clutch(True)
+    m.add_pose(0.02, [0.0055, 0.0, 0.0], UNIT_Q)
+    assert not m.moved(0.02)                                  # 0.5 mm since the press: inside the deadband
+    m.add_pose(0.03, [0.0075, 0.0, 0.0], UNIT_Q)
+    assert m.moved(0.03) and m.moved(0.03)                    # 2.5 mm: past it, and asking moved nothing
+    assert not m.moved(0.03 + m.config.stale_timeout + 0.01)  # a stale stream sends nothing
+    d, _ = m.tick(0.031)
+    assert np.allclose(d, [0.0025, 0.0, 0.0])                 # the whole motion since the press, once
+    assert not m.moved(0.032)
+
+
 def test_low_pass_filter_smooths_a_step():
     m = mapper(smoothing_tau=0.05)
     m.add_pose(0.0, [0.0, 0.0, 0.0], UNIT_Q)

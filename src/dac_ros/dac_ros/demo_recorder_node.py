@@ -13,7 +13,9 @@ Publishes:
         displacement since the previous tick, as a velocity (displacement /
         control period, MoveIt Servo's delta-twist convention); zero while the
         clutch is released or the stream is stale (the watchdog publishes a zero
-        at once when the stream stops, within ``stale_timeout`` + 10 ms).
+        at once when the stream stops, within ``stale_timeout`` + 10 ms). With
+        ``onset_command``, a motion that starts from rest is sent at once and the
+        ticks are counted from then.
 Calls: ``reset_episode`` (dac_msgs/srv/ResetEpisode) to start each episode.
 Serves (std_srvs/Trigger): ``~/start_episode``, ``~/stop_episode`` (keep it, as
     a cut episode), ``~/discard_episode`` (delete it).
@@ -69,22 +71,21 @@ class TeleopCommands:
     stale. Every message it takes or sends goes to ``recorder.rec.record`` (into the bag while an episode
     records)."""
 
-    def __init__(self, recorder: "DemoRecorder", config: TeleopConfig, pose_topic: str, clutch_topic: str,
-                 control_rate: float):
+    def __init__(self, recorder: "DemoRecorder", config: TeleopConfig, settings: RecorderSettings):
         from geometry_msgs.msg import PoseStamped, TwistStamped
         from std_msgs.msg import Bool
 
         self.node, self.rec, self.topics = recorder, recorder.rec, recorder.topics
         self.mapper = TeleopMapper(config)
-        self.period = 1.0 / control_rate
+        self.period, self.onset_command = 1.0 / settings.control_rate, settings.onset_command
         self.last_command_nonzero = False
         self._twist = TwistStamped
         self.pub = recorder.create_publisher(TwistStamped, "delta_twist_cmds", RELIABLE)
         # Best effort matches both reliable and best-effort device publishers; the depth
         # absorbs bursts of a 120 Hz stream while a bag write or a reset is under way.
-        recorder.create_subscription(PoseStamped, pose_topic, self.on_pose, POSE_QOS, raw=True)
-        recorder.create_subscription(Bool, clutch_topic, self.on_clutch, CLUTCH_QOS, raw=True)
-        recorder.create_timer(self.period, self.on_tick)
+        recorder.create_subscription(PoseStamped, settings.pose_topic, self.on_pose, POSE_QOS, raw=True)
+        recorder.create_subscription(Bool, settings.clutch_topic, self.on_clutch, CLUTCH_QOS, raw=True)
+        self.ticks = recorder.create_timer(self.period, self.on_tick)
         recorder.create_timer(WATCHDOG_PERIOD_S, self.on_watchdog)
 
     def rejections(self) -> dict[str, int]:
@@ -104,6 +105,9 @@ class TeleopCommands:
             self.node.log("warning", f"reject-pose-{reason.name}", f"rejected a controller pose: {reason.value}")
             return
         self.rec.record(self.topics["pose"], "geometry_msgs/msg/PoseStamped", data)
+        if self.onset_command and not self.last_command_nonzero and self.mapper.moved(now):
+            self.ticks.reset()   # a motion starts: its first command leaves now, the next a period later
+            self.on_tick()
 
     def on_clutch(self, data: bytes) -> None:
         msg = self.node.decode(data, "Bool", "clutch")
@@ -164,8 +168,7 @@ class DemoRecorder(Node):
             pose_rejections=lambda: self.teleop.rejections(),
             layout_version=LAYOUT_VERSION, first_index=next_episode_index(session_dir), offered_qos=self.offered_qos,
             rules=dataclass_from_params(TransitionRules(), "", values))
-        self.teleop = TeleopCommands(self, dataclass_from_params(TeleopConfig(), "", values), s.pose_topic,
-                                     s.clutch_topic, s.control_rate)
+        self.teleop = TeleopCommands(self, dataclass_from_params(TeleopConfig(), "", values), s)
         self.create_subscription(Transition, "transition", self.on_transition, TRANSITIONS_QOS, raw=True)
         self.create_subscription(EpisodeSummary, "episode_summary", self.on_summary, RELIABLE, raw=True)
         self.reset_client = self.create_client(ResetEpisode, "reset_episode")

@@ -72,6 +72,10 @@ class RecorderSettings:
     clutch_topic: str = documented("controller_clutch", "Clutch topic (std_msgs/Bool); motion counts only while "
                                                         "true.", _topic_name)
     control_rate: float = documented(10.0, "Command rate in Hz; set it to the simulator's control rate.", positive)
+    onset_command: bool = documented(True, "When the arm is at rest and the pose moves past the deadband, send the "
+                                           "command at once and count the control ticks from then (the first "
+                                           "command of a motion does not wait for the tick); false: commands only "
+                                           "on the fixed tick.")
     output_dir: str = documented("demos", "Directory holding recording sessions.", lambda v: None if v else
                                  "must not be empty")
     session: str = documented("", "Session name (a folder of episode bags); empty = demos_<UTC date-time>. "

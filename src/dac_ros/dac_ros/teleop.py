@@ -217,6 +217,18 @@ class TeleopMapper:
         """True if no accepted sample arrived within ``stale_timeout`` before ``now`` (or none ever)."""
         return self._last_received is None or now - self._last_received > self.config.stale_timeout
 
+    def moved(self, now: float) -> bool:
+        """Whether :meth:`tick` at ``now`` would send a displacement (the clutch held, the stream fresh, the
+        motion since the last tick past the deadband). Changes nothing."""
+        if self._anchor is None or self._filtered is None or not self._clutch or self.is_stale(now):
+            return False
+        length = float(np.linalg.norm(self._since_anchor()))
+        return length > 0.0 and length >= self.config.deadband
+
+    def _since_anchor(self) -> np.ndarray:
+        """The robot-frame displacement of the filtered position since the anchor."""
+        return self.config.scale * (self._rotation @ (self._filtered - self._anchor))
+
     def tick(self, now: float) -> tuple[np.ndarray, TickStatus]:
         """Displacement (3,) in m, robot frame, for the control tick at time ``now``, and why."""
         zero = np.zeros(3)
@@ -228,8 +240,7 @@ class TeleopMapper:
             self._anchor = self._filtered.copy()
             return zero, TickStatus.CLUTCH_RELEASED
         assert self._anchor is not None
-        device_delta = self._filtered - self._anchor
-        displacement = self.config.scale * (self._rotation @ device_delta)
+        displacement = self._since_anchor()
         length = float(np.linalg.norm(displacement))
         if length < self.config.deadband:
             return zero, TickStatus.MOVING
