@@ -148,7 +148,7 @@ def run_once(args: argparse.Namespace, script: str) -> int:
     from dac_ros.core.training import LoopConfig, TrainingLoop, train_bc
     from dac_ros.demo_files import load_npz_demonstrations, normalized_score, read_provenance
     from dac_ros.run_dir import CheckpointError, Run, next_checkpoint_step
-    from dac_ros.tasks import make_env
+    from dac_ros.tasks import make_env, train_seed
 
     torch.set_num_threads(1)
     demo_file = args.data / f"{args.task}.npz"
@@ -182,7 +182,7 @@ def run_once(args: argparse.Namespace, script: str) -> int:
     env, eval_env = make_env(args.task, {}), make_env(args.task, {})
     obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
     loop_cfg = LoopConfig(total_steps=budget, eval_every=args.eval_every, dense_eval_until=0,
-                          eval_episodes=args.eval_episodes, train_seed=args.seed * 100_003)
+                          eval_episodes=args.eval_episodes, train_seed=train_seed(args.seed))
     started, seconds_before = time.time(), done["seconds"]
     x_key = "bc_steps" if args.method == "bc" else "env_steps"
 
