@@ -40,19 +40,11 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 sys.path.insert(0, str(ROOT / "tools"))
 sys.path.insert(0, str(ROOT / "test"))
 
-from node_processes import stop  # noqa: E402
+from node_processes import ros2run, stop  # noqa: E402
 from report import markdown_table, write_section  # noqa: E402
 
 SPEED = 0.1  # m/s, keyboard_teleop's default
 SETTLE_S = 0.15  # 7.5 time constants of the recorder's default low-pass filter
-
-
-def start(package: str, executable: str, *args: str, log: Path, stdin: int | None = None):
-    import subprocess
-
-    with open(log, "wb") as f:
-        return subprocess.Popen([str(ROOT / "tools" / "bin" / "ros2run"), package, executable, *args],
-                                stdin=stdin, stdout=f if stdin is None else stdin, stderr=f)
 
 
 def drain(fd: int) -> None:
@@ -78,15 +70,15 @@ def measure(rate: float, filtered: bool, onset: bool, presses: int, seed: int, t
     tag = f"{rate:g}Hz" + ("" if filtered else "_unfiltered") + ("" if onset else "_fixed_tick")
     master, slave = pty.openpty()
     procs = [
-        start("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=realtime", "-p", f"control_hz:={rate}",
+        ros2run("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=realtime", "-p", f"control_hz:={rate}",
               "-p", f"substeps:={max(1, round(240 / rate))}", "-p", "max_episode_steps:=1000000",
               log=tmp / f"sim_{tag}.log"),
-        start("dac_ros", "demo_recorder", "--ros-args", "-p", f"output_dir:={tmp}", "-p", f"session:=latency_{tag}",
+        ros2run("dac_ros", "demo_recorder", "--ros-args", "-p", f"output_dir:={tmp}", "-p", f"session:=latency_{tag}",
               "-p", f"control_rate:={rate}", "-p", f"onset_command:={str(onset).lower()}",
               *([] if filtered else ["-p", "smoothing_tau:=0.0", "-p", "deadband:=0.0"]),
               log=tmp / f"rec_{tag}.log"),
-        start("dac_ros", "keyboard_teleop", "--ros-args", "-p", "keys.mode:=toggle", log=tmp / f"kb_{tag}.log",
-              stdin=slave),
+        ros2run("dac_ros", "keyboard_teleop", "--ros-args", "-p", "keys.mode:=toggle", log=tmp / f"kb_{tag}.log",
+                terminal=slave),
     ]
     os.close(slave)
     # The node draws its status line on the terminal: read it away so that its writes never block.
