@@ -10,7 +10,7 @@ from dac_ros.core.config import AgentConfig, TD3Config, variant
 from dac_ros.core.toy import PointReach, point_reach_demonstrations
 from dac_ros.core.training import LoopConfig, TrainingLoop
 from dac_ros.learner import Command, OnlineConfig, OnlineLearner, RejectedTransition, Reset
-from dac_ros.liveness import LivenessConfig
+from dac_ros.liveness import Awaited, LivenessConfig
 
 LOOP = LoopConfig(total_steps=600, eval_every=200, dense_eval_every=100, dense_eval_until=300, eval_episodes=4,
                   eval_seed=1000, train_seed=7)
@@ -173,6 +173,16 @@ def test_a_step_that_does_not_continue_the_episode_is_refused_and_never_aborts_i
     assert agent.env_steps == 1 and len(agent.replay) == 1
     learner.on_transition(**good)                     # the real step is still taken
     assert agent.env_steps == 2
+
+
+def test_an_awaited_answer_times_out_once_per_period_and_counts_the_timeouts():
+    wait = Awaited()
+    assert wait.overdue(10.0, 1.0) is None and wait.since == 10.0    # the clock starts at the first check
+    assert wait.overdue(11.0, 1.0) is None                           # exactly the timeout: not yet
+    assert wait.overdue(11.5, 1.0) == 1.5 and wait.timeouts == 1
+    assert wait.overdue(12.0, 1.0) is None                           # the wait started over at 11.5
+    assert wait.overdue(12.6, 1.0) == pytest.approx(1.1) and wait.timeouts == 2
+    assert Awaited(5.0).overdue(5.5, 1.0) is None                   # asked at 5.0, checked at 5.5
 
 
 def test_a_restarted_simulator_is_recovered_by_the_timeouts():

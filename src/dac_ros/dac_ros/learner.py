@@ -51,7 +51,7 @@ import numpy as np
 
 from dac_ros.core.config import VARIANTS
 from dac_ros.core.training import LoopConfig, next_eval_step
-from dac_ros.liveness import LivenessConfig, PeerGone
+from dac_ros.liveness import Awaited, LivenessConfig, PeerGone
 from dac_ros.settings import documented, non_empty, non_negative, one_of, positive
 from dac_ros.transitions import Rejected, StepCheck, as_vector, check_continues
 
@@ -115,8 +115,7 @@ class _Sim:
     episode_return: float = 0.0
     seed: int = 0
     last_output: Reset | Command | None = None   # what it was last asked: re-sent on a timeout
-    asked_at: float | None = None                # when (None: the clock has not ticked since)
-    retries: int = 0
+    awaited: Awaited = field(default_factory=Awaited)   # its answer: since when, timeouts so far
     heard_at: float | None = None                # last answer or transition from it
     held: _Step | None = None                    # taken while others published on its topic: not stored yet
 
@@ -280,7 +279,7 @@ class OnlineLearner:
         return [self._ask(sim, Reset(sim.name, int(seed), evaluation))]
 
     def _ask(self, sim: _Sim, output: Reset | Command) -> Reset | Command:
-        sim.last_output, sim.asked_at, sim.retries = output, self.now, 0
+        sim.last_output, sim.awaited = output, Awaited(self.now)
         return output
 
     def _maybe_finish_evaluation(self) -> list[Output]:
@@ -435,26 +434,21 @@ class OnlineLearner:
             if live.peer_timeout > 0 and now - sim.heard_at > live.peer_timeout and not self.finished:
                 raise PeerGone(f"simulator {sim.name or '/'} sent nothing for {now - sim.heard_at:.0f} s "
                                f"(peer_timeout {live.peer_timeout:g} s): is it running?")
-            if sim.phase not in (Phase.RESETTING, Phase.RUNNING) or sim.last_output is None:
+            if sim.last_output is None:
                 continue
-            if sim.asked_at is None:
-                sim.asked_at = now
-                continue
-            waited = now - sim.asked_at
-            if sim.phase is Phase.RESETTING and waited > live.reply_timeout:
+            if sim.phase is Phase.RESETTING and (waited := sim.awaited.overdue(now, live.reply_timeout)):
                 outputs.append(Warning("reset-timeout", f"{sim.name or '/'}: no answer from reset_episode in "
                                                         f"{waited:.1f} s; asking again"))
                 outputs.append(self._ask(sim, sim.last_output))
-            elif sim.phase is Phase.RUNNING and waited > live.step_timeout:
-                if sim.retries >= live.step_retries:
-                    outputs += self._abort(sim, "no_step", f"no transition for step {sim.step} after "
-                                                           f"{sim.retries + 1} commands")
+            elif sim.phase is Phase.RUNNING and (waited := sim.awaited.overdue(now, live.step_timeout)):
+                timeouts = sim.awaited.timeouts       # = the commands sent for this step so far
+                if timeouts > live.step_retries:
+                    outputs += self._abort(sim, "no_step", f"no transition for step {sim.step} after {timeouts} "
+                                                           "commands")
                     continue
-                sim.retries += 1
-                sim.asked_at = now
                 outputs.append(Warning("step-timeout", f"{sim.name or '/'}: no transition for step {sim.step} of "
                                                        f"episode {sim.episode_id} in {waited:.1f} s; sending the "
-                                                       f"command again ({sim.retries}/{live.step_retries})"))
+                                                       f"command again ({timeouts}/{live.step_retries})"))
                 outputs.append(sim.last_output)
         return outputs
 

@@ -31,3 +31,24 @@ class LivenessConfig:
 
 class PeerGone(RuntimeError):
     """A peer was silent for longer than ``peer_timeout``; the message names it."""
+
+
+@dataclass
+class Awaited:
+    """A request awaiting its answer: since when (``None``: from the next check on) and how many times
+    its timeout has passed already (each time the request goes out again and the wait starts over)."""
+
+    since: float | None = None
+    timeouts: int = 0
+
+    def overdue(self, now: float, timeout: float) -> float | None:
+        """The seconds waited once more than ``timeout`` has passed (the wait then starts over, one more
+        timeout counted), else None."""
+        if self.since is None:
+            self.since = now
+            return None
+        waited = now - self.since
+        if waited <= timeout:
+            return None
+        self.since, self.timeouts = now, self.timeouts + 1
+        return waited

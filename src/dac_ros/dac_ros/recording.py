@@ -37,7 +37,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from dac_ros.liveness import LivenessConfig, PeerGone
+from dac_ros.liveness import Awaited, LivenessConfig, PeerGone
 from dac_ros.settings import documented, non_negative, one_of, positive
 from dac_ros.transitions import Rejected, StepCheck, TransitionRules, check_continues
 
@@ -191,7 +191,7 @@ class EpisodeRecording:
         self.undecodable: Counter = Counter()   # messages whose bytes did not decode, by topic key
         self.episode: _Episode | None = None
         self.held: list[tuple] = []
-        self.reset_sent_at = 0.0
+        self.reset_wait = Awaited()            # the reset_episode answer awaited
         self.last_id_seen: int | None = None  # the simulator's newest episode id seen in a transition
         self.sim_seen_at: float | None = None  # the simulator's service last seen available
 
@@ -213,7 +213,7 @@ class EpisodeRecording:
             return False, "an episode is already being recorded", []
         if not sim_available:
             return False, "the simulator's reset_episode service is not available", []
-        self.state, self.reset_sent_at, self.held = State.RESETTING, now, []
+        self.state, self.reset_wait, self.held = State.RESETTING, Awaited(now), []
         seed = -1 if self.s.reset_seed < 0 else self.s.reset_seed + self.index
         return True, "resetting the simulator", [RequestReset(self.s.task, seed)]
 
@@ -349,7 +349,7 @@ class EpisodeRecording:
             raise PeerGone(f"the simulator's reset_episode service has been gone for {now - self.sim_seen_at:.0f} s "
                            f"(peer_timeout {live.peer_timeout:g} s)")
         ep = self.episode
-        if self.state is State.RESETTING and now - self.reset_sent_at > live.reply_timeout:
+        if self.state is State.RESETTING and self.reset_wait.overdue(now, live.reply_timeout):
             self.state, self.held = State.IDLE, []
             outputs.append(Log("warning", "reset-timeout", f"no answer from reset_episode within "
                                                            f"{live.reply_timeout:g} s; asking again"))
