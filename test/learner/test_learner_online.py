@@ -11,6 +11,9 @@ from dac_ros.core.toy import PointReach, point_reach_demonstrations
 from dac_ros.core.training import LoopConfig, TrainingLoop
 from dac_ros.learner import Command, OnlineConfig, OnlineLearner, RejectedTransition, Reset
 from dac_ros.liveness import Awaited, LivenessConfig
+from dac_ros.transitions import StepCheck
+
+POINT_REACH_STEPS = StepCheck(PointReach.obs_dim, PointReach.act_dim)   # sizes and values; no frame or bounds
 
 LOOP = LoopConfig(total_steps=600, eval_every=200, dense_eval_every=100, dense_eval_until=300, eval_episodes=4,
                   eval_seed=1000, train_seed=7)
@@ -71,7 +74,7 @@ def test_one_simulator_without_lag_learns_exactly_like_the_in_process_trainer(sc
     """Also when the updates run in small chunks, as the node runs them between callbacks."""
     reference_agent = small_agent(schedule=schedule)
     reference = TrainingLoop(reference_agent, PointReach(), PointReach(), LOOP).run()
-    learner = OnlineLearner(small_agent(schedule=schedule), ["sim0"], PointReach.obs_dim, PointReach.act_dim,
+    learner = OnlineLearner(small_agent(schedule=schedule), ["sim0"], POINT_REACH_STEPS,
                             OnlineConfig(loop=LOOP, max_update_lag=0))
     FakeSims(["sim0"]).run(learner, max_updates_per_poll=chunk)
     # Same data in the same order, same updates: the very same networks.
@@ -87,7 +90,7 @@ def test_one_simulator_without_lag_learns_exactly_like_the_in_process_trainer(sc
 
 def test_several_simulators_share_one_buffer_and_respect_the_budget_and_seeds():
     agent = small_agent()
-    learner = OnlineLearner(agent, ["a", "b", "c"], PointReach.obs_dim, PointReach.act_dim,
+    learner = OnlineLearner(agent, ["a", "b", "c"], POINT_REACH_STEPS,
                             OnlineConfig(loop=LOOP, max_update_lag=50))
     sims = FakeSims(["a", "b", "c"])
     sims.run(learner)
@@ -106,7 +109,7 @@ def test_several_simulators_share_one_buffer_and_respect_the_budget_and_seeds():
 
 def test_updates_wait_for_evaluation_episodes():
     agent = small_agent()
-    learner = OnlineLearner(agent, ["a"], PointReach.obs_dim, PointReach.act_dim, OnlineConfig(loop=LOOP))
+    learner = OnlineLearner(agent, ["a"], POINT_REACH_STEPS, OnlineConfig(loop=LOOP))
     outputs = learner.start()
     assert outputs == [Reset("a", LOOP.eval_seed, True)]      # a fresh agent is evaluated first
     env = PointReach()
@@ -122,7 +125,7 @@ def started_learner(max_update_lag: int = 100, **liveness):
     agent = small_agent()
     loop = LoopConfig(total_steps=600, eval_episodes=1, eval_seed=0, train_seed=0, dense_eval_every=0,
                       eval_every=10_000)
-    learner = OnlineLearner(agent, ["a"], PointReach.obs_dim, PointReach.act_dim,
+    learner = OnlineLearner(agent, ["a"], POINT_REACH_STEPS,
                             OnlineConfig(loop=loop, max_update_lag=max_update_lag,
                                          liveness=LivenessConfig(**liveness)))
     learner.evaluation.next_at = 10_000  # skip the initial evaluation: train at once
@@ -213,7 +216,7 @@ def test_an_unanswered_reset_is_asked_again_and_a_silent_simulator_ends_the_run(
     from dac_ros.liveness import PeerGone
 
     agent = small_agent()
-    learner = OnlineLearner(agent, ["a"], PointReach.obs_dim, PointReach.act_dim,
+    learner = OnlineLearner(agent, ["a"], POINT_REACH_STEPS,
                             OnlineConfig(loop=LOOP, liveness=LivenessConfig(reply_timeout=2.0, peer_timeout=10.0)))
     learner.tick(0.0)
     [first] = learner.start()
@@ -321,7 +324,7 @@ def test_a_held_last_step_is_stored_at_the_next_reset_or_dropped_on_a_conflictin
 
 def test_a_whole_run_with_a_second_publisher_stores_only_the_simulators_steps_and_finishes():
     agent = small_agent()
-    learner = OnlineLearner(agent, ["a", "b"], PointReach.obs_dim, PointReach.act_dim,
+    learner = OnlineLearner(agent, ["a", "b"], POINT_REACH_STEPS,
                             OnlineConfig(loop=LOOP, max_update_lag=50))
     sims = FakeSims(["a", "b"])
     sims.publishers = 2

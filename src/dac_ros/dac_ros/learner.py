@@ -202,16 +202,11 @@ class EvaluationRounds:
 class OnlineLearner:
     """Drives simulators for one agent (see the module docstring)."""
 
-    def __init__(self, agent: Any, sims: list[str], obs_dim: int, act_dim: int, config: OnlineConfig,
-                 check: StepCheck | None = None):
+    def __init__(self, agent: Any, sims: list[str], check: StepCheck, config: OnlineConfig):
+        """``check``: what every step must satisfy (its sizes are the learner's)."""
         if not sims or len(set(sims)) != len(sims):
             raise ValueError(f"need distinct simulator names, got {sims}")
-        self.agent, self.cfg = agent, config
-        self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
-        self.check = check or StepCheck(self.obs_dim, self.act_dim)
-        if (self.check.obs_dim, self.check.act_dim) != (self.obs_dim, self.act_dim):
-            raise ValueError(f"the step check is for {self.check.obs_dim}/{self.check.act_dim} entries, the learner "
-                             f"for {self.obs_dim}/{self.act_dim}")
+        self.agent, self.cfg, self.check = agent, config, check
         self.sims = {name: _Sim(name) for name in sims}
         self.training_episodes_started = agent.episodes
         self.evaluation = EvaluationRounds(config.loop, agent.env_steps)
@@ -311,7 +306,7 @@ class OnlineLearner:
         if not success:
             return self._reset(sim, sim.seed, sim.evaluation)  # ask again; the node logs why it failed
         try:
-            obs = as_vector(observation, self.obs_dim, "initial observation")
+            obs = as_vector(observation, self.check.obs_dim, "initial observation")
             self.check.check_observation(obs, "initial observation")
         except Rejected as error:
             self.rejected[error.reason] += 1

@@ -69,7 +69,7 @@ def open_training(plan: "LearnerPlan", say: Callable[[str], None]) -> tuple[Any,
         if demos:
             say(f"{len(demos)} demonstrations, {sum(len(d) for d in demos)} steps")
     run.write_settings(plan.record())
-    learner = OnlineLearner(agent, plan.sims, check.obs_dim, check.act_dim, plan.online, check=check)
+    learner = OnlineLearner(agent, plan.sims, check, plan.online)
     learner.restore_evaluations(run.evaluations())
     return agent, run, learner
 
