@@ -389,7 +389,9 @@ def report(rec: dict[str, dict], runs: list[dict], args, minutes: float) -> None
     headline = (f"DAC from keyboard demonstrations reaches 90 % at {dac_reach.get('keyboard', '-')} env steps, "
                 f"from mouse demonstrations at {dac_reach.get('mouse', '-')}")
     write_section("teleop_demos", "Demonstrations from the keyboard and the browser, and what DAC learns from them",
-                  body, {"recording": rec, "runs": runs, "args": vars(args)}, headline=headline)
+                  body, {"recording": rec, "runs": runs,
+                         "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}},
+                  headline=headline)
 
 
 def main() -> int:
