@@ -163,7 +163,8 @@ def export(args: argparse.Namespace) -> int:
         "task": args.task, "trajectories": args.trajectories, "steps": int(lengths.sum()),
         "expert_return_mean": float(np.mean(returns)), "expert_return_std": float(np.std(returns)),
         "random_return_mean": rand.mean_return,
-        "expert": {"trained_with": f"python benchmarks/mujoco_experts.py train --task {args.task} --seed {args.seed}",
+        "expert": {"trained_with": f"python benchmarks/mujoco_experts.py train --task {args.task} --seed {args.seed} "
+                                   f"--steps {evals[-1]['env_steps']}",
                    "checkpoint_env_steps": best["env_steps"], "checkpoint_eval_return": best["mean_return"],
                    "trained_env_steps": evals[-1]["env_steps"],
                    "settings": dataclasses.asdict(expert_config())},

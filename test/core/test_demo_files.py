@@ -193,3 +193,16 @@ def test_dac_bc_and_the_imitation_runner_learn_from_the_same_subsampled_steps(tm
     assert (~ordinary).sum() == sum(e.terminated for e in episodes)
     bc = BCAgent(obs_dim, act_dim, expert_episodes=episodes, subsampling=20, seed=seed)
     assert np.array_equal(bc.actions.numpy(), expected.actions)
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "data" / "mujoco").glob("*.npz")), ids=lambda p: p.stem)
+def test_the_shipped_demonstrations_load_and_agree_with_their_provenance(path):
+    provenance = read_provenance(path)
+    episodes = load_npz_demonstrations(path)
+    assert len(episodes) == provenance["trajectories"]
+    assert sum(len(e) for e in episodes) == provenance["steps"]
+    returns = [float(np.sum(e.rewards)) for e in episodes]
+    assert np.mean(returns) == pytest.approx(provenance["expert_return_mean"], rel=1e-4)
+    assert np.std(returns) == pytest.approx(provenance["expert_return_std"], rel=1e-3, abs=1e-3)
+    assert provenance["expert_return_mean"] > provenance["random_return_mean"]
+    assert normalized_score(provenance["expert_return_mean"], provenance) == pytest.approx(1.0)
