@@ -106,6 +106,13 @@ class SimConfig:
 
 def same_as(name: str, note: str = "") -> Any:
     """A field with :class:`SimConfig`'s ``name`` default and description (``note`` appended), for a
-    setting that is passed on to the simulator (kuka_sim's parameters)."""
+    setting that is passed on to the simulator (kuka_sim's parameters); :func:`passed_on` collects them."""
     original = {f.name: f for f in dataclasses.fields(SimConfig)}[name]
-    return setting(original.default, f"{original.metadata['help']} {note}".strip())
+    return dataclasses.field(default=original.default, metadata={
+        "help": f"{original.metadata['help']} {note}".strip(), "sim_config": name})
+
+
+def passed_on(settings: Any) -> dict[str, Any]:
+    """The :class:`SimConfig` keyword arguments that the ``same_as`` fields of dataclass ``settings`` hold."""
+    return {f.metadata["sim_config"]: getattr(settings, f.name) for f in dataclasses.fields(settings)
+            if "sim_config" in f.metadata}

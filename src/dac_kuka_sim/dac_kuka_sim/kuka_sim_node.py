@@ -75,7 +75,7 @@ from sensor_msgs.msg import Image, JointState
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions, markers
-from .config import same_as, setting
+from .config import passed_on, same_as, setting
 from .episode_goal import describe, goal_message
 from .env import KukaBlockEnv
 from .layout import BLOCK_COLOURS, TASKS
@@ -166,12 +166,13 @@ class StateTopics:
 
     def publish(self, t: float, env: KukaBlockEnv) -> None:
         frame, scene = self.p.frame_id, env.scene
-        want_markers = self.markers.get_subscription_count() > 0
-        tool = scene.tool_pose() if want_markers or self.ee.get_subscription_count() else None
-        blocks = scene.block_poses() if want_markers or self.blocks.get_subscription_count() else None
-        if tool is not None and self.ee.get_subscription_count():
+        want_ee, want_blocks, want_markers = (pub.get_subscription_count() > 0
+                                              for pub in (self.ee, self.blocks, self.markers))
+        tool = scene.tool_pose() if want_markers or want_ee else None
+        blocks = scene.block_poses() if want_markers or want_blocks else None
+        if want_ee:
             self.ee.publish(conversions.pose_stamped(t, frame, *tool))
-        if blocks is not None and self.blocks.get_subscription_count():
+        if want_blocks:
             self.blocks.publish(conversions.pose_array(t, frame, *blocks))
         if self.joints.get_subscription_count():
             self.joints.publish(conversions.joint_state(t, JOINT_NAMES, *scene.joint_states()))
@@ -198,9 +199,7 @@ class KukaSimNode(Node):
             raise ValueError(f"parameter mode must be one of {MODES}, got {p.mode!r}")
         if not p.command_timeout > 0 or not p.reject_ratio >= 1 or not p.image_rate > 0:
             raise ValueError("command_timeout and image_rate must be positive and reject_ratio at least 1")
-        self._env_settings = dict(control_hz=p.control_hz, substeps=p.substeps, max_step=p.max_step,
-                                  max_episode_steps=p.max_episode_steps, render_width=p.image_width,
-                                  render_height=p.image_height, gui=p.gui)
+        self._env_settings = passed_on(p)
         self.env = KukaBlockEnv(task=p.task, **self._env_settings)
         self._period = self.env.config.control_period
         self._seeds = np.random.default_rng(p.seed)

@@ -26,6 +26,7 @@ from dac_ros.core.training import LoopConfig
 from dac_ros.learner import LearnerSettings, OnlineConfig, OnlineLearner
 from dac_ros.liveness import LivenessConfig
 from dac_ros.ros_params import ParameterError, dataclass_from_params
+from dac_ros.run_dir import next_checkpoint_step
 from dac_ros.settings import problems
 from dac_ros.tasks import train_seed
 from dac_ros.transitions import EpisodeAssembler, StepCheck, TransitionRules
@@ -91,8 +92,6 @@ class RunKeeper:
     end, each with the learning curve. Its methods return the lines to log."""
 
     def __init__(self, run: Any, agent: Any, learner: OnlineLearner, s: LearnerSettings):
-        from dac_ros.run_dir import next_checkpoint_step
-
         self.run, self.agent, self.learner, self.s = run, agent, learner, s
         self.last_stats: dict[str, float] = {}    # the latest updates' statistics (checkpoint rows, the status)
         self.next_checkpoint = next_checkpoint_step(agent.env_steps, s.checkpoint_every)
@@ -110,8 +109,6 @@ class RunKeeper:
         return [self.save()] if self.agent.env_steps >= self.next_checkpoint else []
 
     def save(self) -> str:
-        from dac_ros.run_dir import next_checkpoint_step
-
         path = self.run.save(self.agent, {"path": str(self.run.latest), **self.last_stats})
         self.next_checkpoint = next_checkpoint_step(self.agent.env_steps, self.s.checkpoint_every)
         self.run.plot(f"{self.s.task} {self.s.algo} seed {self.s.seed} (dac_learner)")

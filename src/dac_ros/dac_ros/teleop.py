@@ -220,30 +220,32 @@ class TeleopMapper:
     def moved(self, now: float) -> bool:
         """Whether :meth:`tick` at ``now`` would send a displacement (the clutch held, the stream fresh, the
         motion since the last tick past the deadband). Changes nothing."""
-        if self._anchor is None or self._filtered is None or not self._clutch or self.is_stale(now):
-            return False
-        length = float(np.linalg.norm(self._since_anchor()))
+        displacement, _ = self._pending(now)
+        length = 0.0 if displacement is None else float(np.linalg.norm(displacement))
         return length > 0.0 and length >= self.config.deadband
 
-    def _since_anchor(self) -> np.ndarray:
-        """The robot-frame displacement of the filtered position since the anchor."""
-        return self.config.scale * (self._rotation @ (self._filtered - self._anchor))
+    def _pending(self, now: float) -> tuple[np.ndarray | None, TickStatus]:
+        """The robot-frame displacement of the filtered position since the anchor, as the tick at ``now``
+        measures it (before the deadband and the clip), or None and why there is none."""
+        if self._filtered is None or self._last_received is None:
+            return None, TickStatus.NO_STREAM
+        if now - self._last_received > self.config.stale_timeout:
+            return None, TickStatus.STALE
+        if not self._clutch:
+            return None, TickStatus.CLUTCH_RELEASED
+        assert self._anchor is not None
+        return self.config.scale * (self._rotation @ (self._filtered - self._anchor)), TickStatus.MOVING
 
     def tick(self, now: float) -> tuple[np.ndarray, TickStatus]:
         """Displacement (3,) in m, robot frame, for the control tick at time ``now``, and why."""
-        zero = np.zeros(3)
-        if self._filtered is None or self._last_received is None:
-            return zero, TickStatus.NO_STREAM
-        if now - self._last_received > self.config.stale_timeout:
-            return zero, TickStatus.STALE
-        if not self._clutch:
+        displacement, status = self._pending(now)
+        if status is TickStatus.CLUTCH_RELEASED:
             self._anchor = self._filtered.copy()
-            return zero, TickStatus.CLUTCH_RELEASED
-        assert self._anchor is not None
-        displacement = self._since_anchor()
+        if displacement is None:
+            return np.zeros(3), status
         length = float(np.linalg.norm(displacement))
         if length < self.config.deadband:
-            return zero, TickStatus.MOVING
+            return np.zeros(3), TickStatus.MOVING
         if length > self.config.max_step:
             displacement = displacement * (self.config.max_step / length)
         self._anchor = self._filtered.copy()

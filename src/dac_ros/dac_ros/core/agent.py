@@ -259,18 +259,14 @@ class DACAgent:
         assert self.reward_model is not None and self.expert is not None
         n = self.config.discriminator.batch_size
         policy, expert = self.replay.sample(n), self.expert.sample(n)
-        return self.reward_model.train_step(policy, expert, self._draw(torch.rand(n, generator=self.generator)))
+        return self.reward_model.train_step(policy, expert, torch.rand(n, generator=self.generator).to(self.device))
 
     def _td3_step(self) -> dict[str, torch.Tensor]:
         n = self.config.td3.batch_size
         batch = self.replay.sample(n)
-        target_noise = self._draw(torch.randn((n, self.act_dim), generator=self.generator))
+        target_noise = torch.randn((n, self.act_dim), generator=self.generator).to(self.device)
         rewards = batch.rewards if self.reward_model is None else self.reward_model.rewards(batch)
         return self.td3.train_step(batch, rewards, target_noise)
-
-    def _draw(self, cpu_draw: torch.Tensor) -> torch.Tensor:
-        """A draw from the CPU generator, on the agent's device."""
-        return cpu_draw if self.device.type == "cpu" else cpu_draw.to(self.device, non_blocking=True)
 
     @torch.no_grad()
     def absorbing_values(self) -> dict[str, float]:

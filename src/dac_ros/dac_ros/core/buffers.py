@@ -91,8 +91,7 @@ class TransitionBuffer:
         if self._size == 0:
             raise RuntimeError("cannot sample from an empty buffer")
         index = torch.randint(self._size, (batch_size,), generator=self.generator)
-        rows = self._data.index_select(0, index)
-        return self._split(rows if self.device.type == "cpu" else rows.to(self.device, non_blocking=True))
+        return self._split(self._data.index_select(0, index).to(self.device))   # no copy on the CPU
 
     def all(self) -> Batch:
         """Every stored transition (in storage order)."""

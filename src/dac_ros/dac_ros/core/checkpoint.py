@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from dac_ros.core.buffers import TransitionBuffer
+from dac_ros.core.device import to_cpu
 from dac_ros.core.normalization import ObservationNormalizer
 
 if TYPE_CHECKING:
@@ -40,7 +41,7 @@ def agent_state(agent: "DACAgent", include_replay: bool = False) -> dict[str, An
         state["expert"] = agent.expert.state_dict()
     if include_replay:
         state["replay"] = agent.replay.state_dict()
-    return state
+    return to_cpu(state)   # loads on any machine, whatever device the agent ran on
 
 
 def load_agent_state(agent: "DACAgent", state: dict[str, Any]) -> None:

@@ -47,7 +47,7 @@ def to_cpu(state: Any) -> Any:
     import torch
 
     if isinstance(state, torch.Tensor):
-        return state.detach().cpu() if state.device.type != "cpu" else state
+        return state.cpu()   # no copy for a tensor already in host memory
     if isinstance(state, dict):
         return {k: to_cpu(v) for k, v in state.items()}
     if isinstance(state, (list, tuple)):

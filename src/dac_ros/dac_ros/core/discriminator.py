@@ -15,7 +15,6 @@ import torch
 from dac_ros.core import losses
 from dac_ros.core.buffers import Batch
 from dac_ros.core.config import AgentConfig
-from dac_ros.core.device import to_cpu
 from dac_ros.core.networks import DISCRIMINATORS, MLPDiscriminator, adam
 
 
@@ -112,7 +111,7 @@ class AdversarialReward:
         state = {"discriminator": self.network.state_dict()}
         if self.optimizer is not None:
             state["discriminator_optimizer"] = self.optimizer.state_dict()
-        return to_cpu(state)
+        return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore what :meth:`state_dict` wrote (entries it lacks are left as they are)."""

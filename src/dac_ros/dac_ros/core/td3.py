@@ -16,7 +16,6 @@ import torch
 from dac_ros.core import losses
 from dac_ros.core.buffers import Batch
 from dac_ros.core.config import TD3Config
-from dac_ros.core.device import to_cpu
 from dac_ros.core.networks import Actor, TwinCritic, adam
 
 #: The entries of a checkpoint that :meth:`TD3.state_dict` fills.
@@ -115,7 +114,7 @@ class TD3:
 
     def state_dict(self) -> dict[str, Any]:
         """The networks' and optimisers' states under :data:`STATE_KEYS` (counters are the caller's)."""
-        return {name: to_cpu(getattr(self, name).state_dict()) for name in STATE_KEYS}
+        return {name: getattr(self, name).state_dict() for name in STATE_KEYS}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         for name in STATE_KEYS:
