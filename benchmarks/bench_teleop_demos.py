@@ -224,6 +224,8 @@ class MousePerson:
 
 def record(kind: str, args, work: Path, seed: int) -> dict[str, Any]:
     """``args.demos`` episodes by one person (``kind``); their bags' session, lengths and times."""
+    from dac_ros.tasks import demo_seed
+
     out = work / kind
     out.mkdir(parents=True)
     procs: list[subprocess.Popen] = []
@@ -237,7 +239,7 @@ def record(kind: str, args, work: Path, seed: int) -> dict[str, Any]:
     start("dac_kuka_sim", "kuka_sim", "-p", "mode:=realtime", "-p", "max_episode_steps:=300", "-p", f"seed:={seed}")
     recorder = start("dac_ros", "demo_recorder", "-p", f"output_dir:={out}", "-p", f"session:={kind}",
                      "-p", f"operator:={kind}", "-p", f"num_episodes:={args.demos}", "-p", "exit_when_done:=true",
-                     "-p", f"reset_seed:={1000 * (seed + 1)}")
+                     "-p", f"reset_seed:={demo_seed(seed)}")
     scene, person, terminal, driver = Scene(), None, None, None
     rng = random.Random(seed)
     lengths, times, successes = [], [], []
@@ -321,16 +323,17 @@ def learn(job: tuple[str, str, str, int, dict]) -> dict[str, Any]:
 
     from dac_ros.core import AgentConfig
     from dac_ros.core.training import LoopConfig
-    from dac_ros.tasks import load_demonstrations
+    from dac_ros.tasks import load_demonstrations, train_seed
 
     demos = load_demonstrations(TASK, session)
     loop = LoopConfig(total_steps=cfg["steps"], eval_every=cfg["eval_every"], dense_eval_every=0,
-                      dense_eval_until=0, eval_episodes=cfg["eval_episodes"], train_seed=1_000_003 * (seed + 1))
+                      dense_eval_until=0, eval_episodes=cfg["eval_episodes"], train_seed=train_seed(seed))
     if algo == "bc":
         loop = LoopConfig(total_steps=cfg["bc_steps"], eval_every=cfg["bc_eval_every"], dense_eval_every=0,
                           dense_eval_until=0, eval_episodes=cfg["eval_episodes"], train_seed=loop.train_seed)
     started = time.monotonic()
-    out = run(algo, TASK, seed, demos, loop, AgentConfig(subsampling=1))
+    out = run(algo, TASK, seed, demos, loop,
+              AgentConfig(subsampling=1, expert_absorbing_weight=cfg["absorbing_weight"]))
     print(f"  {kind} {algo} seed {seed}: final success {out['evals'][-1]['success_rate']:.2f} "
           f"({time.monotonic() - started:.0f} s)", flush=True)
     return {"kind": kind, "algo": algo, "seed": seed, "demos": len(demos), "evals": out["evals"],
@@ -368,7 +371,7 @@ def report(rec: dict[str, dict], runs: list[dict], args, minutes: float) -> None
     dac_reach = {row[0]: row[4] for row in learn_rows if row[1] == "dac"}
     body = (
         f"Command: `nice -n 5 python benchmarks/bench_teleop_demos.py --demos {args.demos} --seeds {args.seeds} "
-        f"--steps {args.steps}` ({minutes:.0f} min). A scripted person records {args.demos} {TASK} episodes per "
+        f"--steps {args.steps} --absorbing-weight {args.absorbing_weight:g}` ({minutes:.0f} min). A scripted person records {args.demos} {TASK} episodes per "
         f"input through the real nodes (`kuka_sim` realtime at 10 Hz with a 300-step limit, `demo_recorder`, the "
         f"adapter), reading the goal, the blocks and the tool from the topics once per reaction time "
         f"({args.reaction:g} s +-30 %) and aiming 2 cm above the target block. *keyboard*: `keyboard_teleop` in a "
@@ -380,7 +383,9 @@ def report(rec: dict[str, dict], runs: list[dict], args, minutes: float) -> None
         f"first goal to the last bag) over its episodes, resets included.\n\n"
         + markdown_table(["input", "successful", "length median (steps)", "length range", "wall s per episode"],
                          rec_rows)
-        + f"\n\nThen DAC and BC (paper settings, as in `bench_dac_kuka.py`) on the successful episodes of each set, "
+        + f"\n\nThen DAC and BC (paper settings, as in `bench_dac_kuka.py`; DAC with the demonstrations' absorbing "
+        f"transitions weighted {args.absorbing_weight:g}, `expert_absorbing_weight`, see the late-decay section) "
+        f"on the successful episodes of each set, "
         f"evaluated on {args.eval_episodes} noise-free episodes of the standard 50-step task every "
         f"{args.eval_every} env steps (BC: every {args.bc_eval_every} of {args.bc_steps} gradient steps).\n\n"
         + markdown_table(["demonstrations", "algorithm", "episodes", "seeds", "steps to 90 % (DAC: env steps; BC: "
@@ -407,6 +412,8 @@ def main() -> int:
     parser.add_argument("--key-speed", type=float, default=0.12, help="keyboard_teleop speed, m/s")
     parser.add_argument("--key-stop", type=float, default=0.015, help="the keyboard person stops an axis this close")
     parser.add_argument("--inputs", nargs="+", default=["keyboard", "mouse", "synthetic"])
+    parser.add_argument("--absorbing-weight", type=float, default=4.0,
+                        help="DAC's expert_absorbing_weight (the paper: 1; for teleoperated demonstrations: 4)")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--keep", type=Path, help="keep the recordings here")
@@ -423,7 +430,7 @@ def main() -> int:
         print(f"recording: {kind}", flush=True)
         rec[kind] = record(kind, args, work, args.seed)
     cfg = {"steps": args.steps, "eval_every": args.eval_every, "eval_episodes": args.eval_episodes,
-           "bc_steps": args.bc_steps, "bc_eval_every": args.bc_eval_every}
+           "bc_steps": args.bc_steps, "bc_eval_every": args.bc_eval_every, "absorbing_weight": args.absorbing_weight}
     jobs = [(kind, algo, rec[kind]["session"], seed, cfg) for kind in args.inputs if kind != "synthetic"
             for algo in ("dac", "bc") for seed in range(args.seeds)]
     print(f"learning: {len(jobs)} runs, {args.jobs} at a time", flush=True)

@@ -13,10 +13,12 @@ are in ``<out>/logs``):
    bags as demonstrations); the learner evaluates without noise as it goes and
    exits at the step budget, leaving ``<out>/run`` (config, metrics,
    checkpoints, learning curve);
-3. **report**: the policy at its best evaluation (``checkpoints/best.pt``, the
-   one to deploy) evaluated in-process on held-out layouts (the learner's own
-   evaluations chose it, so they would flatter it), a rollout GIF of it rendered
-   with the same simulator library, and ``<out>/report.md``.
+3. **report**: the checkpoint to deploy, ``checkpoints/best.pt`` (the agent at
+   its best evaluation) or ``latest.pt``, whichever does better on validation
+   layouts (``dac_ros.selection``: the learner's own evaluations chose
+   ``best.pt``, so they would flatter it), evaluated in-process on held-out
+   layouts, a rollout GIF of it rendered with the same simulator library, and
+   ``<out>/report.md``.
 
 Ctrl-C stops every process (SIGINT, then SIGKILL after a grace period) and
 exits 130. Nothing here is specific to the demo: it is the path a user takes
@@ -80,6 +82,7 @@ def say(message: str) -> None:
 def record(procs: Processes, args: argparse.Namespace, demos_dir: Path) -> Path:
     """Stage 1: synthetic-teleop episodes into ``demos_dir/<session>`` until ``args.demos`` are successful."""
     from dac_ros.bags import BagError, find_bags
+    from dac_ros.tasks import demo_seed
 
     session = demos_dir / "synthetic"
     procs.start("record_sim", "dac_kuka_sim", "kuka_sim", "mode:=realtime", f"task:={args.task}",
@@ -88,7 +91,7 @@ def record(procs: Processes, args: argparse.Namespace, demos_dir: Path) -> Path:
                 *OPERATORS[args.operator])
     recorder = procs.start("demo_recorder", "dac_ros", "demo_recorder", f"output_dir:={demos_dir}",
                            "session:=synthetic", f"task:={args.task}", f"num_episodes:={args.demos}",
-                           "successful_only:=true", "exit_when_done:=true", f"reset_seed:={args.seed}")
+                           "successful_only:=true", "exit_when_done:=true", f"reset_seed:={demo_seed(args.seed)}")
     allowed = 60 + 30 * args.demos     # room for an unsuccessful episode now and then
     deadline = time.monotonic() + allowed
     shown = -1
@@ -120,7 +123,8 @@ def train(procs: Processes, args: argparse.Namespace, session: Path, run_dir: Pa
                           f"demos:=['{session}']", f"seed:={args.seed}", f"total_steps:={args.steps}",
                           f"run_dir:={run_dir}", f"eval_episodes:={args.eval_episodes}",
                           f"eval_every:={args.eval_every}", f"dense_eval_every:={args.eval_every}",
-                          f"dense_eval_until:={args.steps}", f"checkpoint_every:={args.eval_every}")
+                          f"dense_eval_until:={args.steps}", f"checkpoint_every:={args.eval_every}",
+                          f"agent.expert_absorbing_weight:={float(args.absorbing_weight)}")
     run = Run(run_dir)
     seen = 0
 
@@ -139,6 +143,15 @@ def train(procs: Processes, args: argparse.Namespace, session: Path, run_dir: Pa
     if learner.returncode != 0:
         raise RuntimeError(f"dac_learner exited with {learner.returncode}; see {procs.logs / 'dac_learner.log'}")
     procs.stop_all()
+
+
+def choose(args: argparse.Namespace, run_dir: Path):
+    """Stage 3a: ``best.pt`` or ``latest.pt``, whichever does better on validation layouts."""
+    from dac_ros.run_dir import Run
+    from dac_ros.selection import choose_checkpoint
+    from dac_ros.tasks import make_env
+
+    return choose_checkpoint(Run(run_dir), lambda: make_env(args.task), args.validation_episodes)
 
 
 def load_agent(checkpoint: Path):
@@ -201,14 +214,21 @@ def main() -> int:
                         help="the synthetic operator's skill (see OPERATORS)")
     parser.add_argument("--steps", type=int, default=10000, help="environment-step budget of the training")
     parser.add_argument("--seed", type=int, default=0, help="seed of the operator, the layouts and the learner")
+    parser.add_argument("--absorbing-weight", type=float, default=4.0,
+                        help="the learner's agent.expert_absorbing_weight: 4 for teleoperated demonstrations, "
+                             "which keeps DAC from learning to linger (the paper: 1; benchmarks/REPORT.md, "
+                             "late decay)")
     parser.add_argument("--eval-every", type=int, default=1000, help="environment steps between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=30, help="noise-free episodes per evaluation")
+    parser.add_argument("--validation-episodes", type=int, default=50,
+                        help="validation episodes that choose the checkpoint to deploy (best.pt or latest.pt)")
     parser.add_argument("--test-episodes", type=int, default=50,
-                        help="held-out episodes on which the deployed (best) checkpoint is evaluated at the end")
+                        help="held-out episodes on which the deployed checkpoint is evaluated at the end")
     parser.add_argument("--gif-episodes", type=int, default=3, help="episodes in the rollout GIF")
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "demo",
                         help="output directory (bags, run, logs, GIF, report); must not hold a previous demo")
     args = parser.parse_args()
+    from dac_ros.tasks import HELD_OUT_SEED, SHOW_SEED
     out = args.out.resolve()
     if (out / "report.md").exists() or (out / "demos").exists():
         parser.error(f"{out} holds a previous demo; remove it or pass --out")
@@ -226,13 +246,18 @@ def main() -> int:
         run_dir = out / "run"
         train(procs, args, session, run_dir)
         times["train"] = time.monotonic() - start - times["record"]
-        checkpoint = run_dir / "checkpoints" / "best.pt"
-        say(f"evaluating the best evaluation's checkpoint on {args.test_episodes} held-out layouts")
+        say(f"choosing between the best evaluation's checkpoint and the last on {args.validation_episodes} "
+            "validation layouts")
+        chosen, candidates = choose(args, run_dir)
+        for candidate in candidates:
+            say(f"validate: {candidate.line()}")
+        checkpoint = chosen.path
+        say(f"evaluating {chosen.name} on {args.test_episodes} held-out layouts")
         agent = load_agent(checkpoint)
-        test = held_out_evaluation(agent, args.task, args.test_episodes, seed=3_000_000 + 1000 * args.seed)
+        test = held_out_evaluation(agent, args.task, args.test_episodes, seed=HELD_OUT_SEED)
         say("rendering a rollout of it")
         gif = out / "rollout.gif"
-        shown = rollout_gif(agent, args.task, gif, args.gif_episodes, seed=2_000_000 + args.seed)
+        shown = rollout_gif(agent, args.task, gif, args.gif_episodes, seed=SHOW_SEED)
         times["report"] = time.monotonic() - start - times["record"] - times["train"]
     except KeyboardInterrupt:
         say("interrupted: stopping every process")
@@ -253,17 +278,19 @@ def main() -> int:
     report = "\n".join([
         f"# dac-ros demo: {args.task}",
         "",
-        f"- success of the trained policy (the checkpoint of its best evaluation, at {best['env_steps']} env "
-        f"steps) on {test['episodes']} held-out episodes: **{test['success_rate']:.2f}** "
+        f"- success of the deployed policy (`{chosen.name}`, {chosen.env_steps} env steps) on "
+        f"{test['episodes']} held-out episodes: **{test['success_rate']:.2f}** "
         f"(mean length {test['mean_length']:.1f} steps)",
+        f"- chosen on {args.validation_episodes} validation episodes: "
+        + "; ".join(c.line() for c in candidates),
         f"- evaluations during training ({args.eval_episodes} noise-free episodes over ROS): best "
         f"{best['success_rate']:.2f} at {best['env_steps']} env steps, last {last['success_rate']:.2f} at "
         f"{last['env_steps']} (of {args.steps})",
         f"- wall time: {total:.0f} s (record {times['record']:.0f} s, train {times['train']:.0f} s, "
         f"report {times['report']:.0f} s)",
         f"- demonstrations: {args.demos} synthetic-teleop episodes ({args.operator} operator) in `{session}`",
-        f"- checkpoints: best `{checkpoint}` (deploy this one: `ros2run dac_ros dac_learner --ros-args -p mode:=deploy "
-        f"-p checkpoint:={checkpoint}`), last `{run_dir / 'checkpoints' / 'latest.pt'}`",
+        f"- deploy `{checkpoint}`: `ros2run dac_ros dac_learner --ros-args -p mode:=deploy "
+        f"-p checkpoint:={checkpoint}`",
         f"- learning curve: `{run_dir / 'curve.png'}`",
         f"- rollout GIF: `{gif}` ({shown['successes']}/{shown['episodes']} episodes successful)",
         f"- node logs: `{logs}`",

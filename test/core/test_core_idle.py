@@ -24,3 +24,20 @@ def test_expert_transitions_drop_idle_by_default_and_keep_them_on_request():
     assert expert_transitions([ep], absorbing=True, keep_idle=True).size == 3
     moving = _episode([[0.1, 0], [0, 0.3]])
     assert expert_transitions([moving], absorbing=True).size == 3                # nothing idle: 2 steps + absorbing
+
+
+def test_the_absorbing_weight_scales_only_the_absorbing_rows_and_reaches_the_expert_buffer():
+    from dac_ros.core import AgentConfig, DACAgent
+
+    episodes = [_episode([[0.1, 0], [0, 0.3]]), _episode([[0.2, 0.1]]), _episode([[0.5, 0]], terminated=False)]
+    plain = expert_transitions(episodes, absorbing=True)
+    heavy = expert_transitions(episodes, absorbing=True, absorbing_weight=4.0)
+    absorbing = plain.masks == ABSORBING
+    assert absorbing.sum() == 2                                       # the truncated episode has none
+    np.testing.assert_array_equal(heavy.weights[absorbing], 4 * plain.weights[absorbing])
+    np.testing.assert_array_equal(heavy.weights[~absorbing], plain.weights[~absorbing])
+    agent = DACAgent(2, 2, AgentConfig(subsampling=1, expert_absorbing_weight=4.0), episodes, seed=0)
+    stored = agent.expert.state_dict()["data"]
+    weights, indicator = stored[:, -1], stored[:, 2]                   # the last column, and s's indicator
+    np.testing.assert_array_equal(np.sort(weights[indicator == 1]), [4.0, 4.0])
+    assert set(weights[indicator == 0].tolist()) == {1.0}

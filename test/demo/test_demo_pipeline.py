@@ -14,8 +14,8 @@ import pytest
 pytestmark = pytest.mark.ros
 
 ROOT = Path(__file__).resolve().parents[2]
-TINY = ["--demos", "2", "--steps", "300", "--eval-every", "150", "--eval-episodes", "2", "--test-episodes", "3",
-        "--gif-episodes", "1"]
+TINY = ["--demos", "2", "--steps", "300", "--eval-every", "150", "--eval-episodes", "2", "--validation-episodes", "2",
+        "--test-episodes", "3", "--gif-episodes", "1"]
 
 
 def _demo(out: Path, *args: str, log=subprocess.PIPE) -> subprocess.Popen:
@@ -49,10 +49,13 @@ def test_tiny_demo_runs_end_to_end_and_leaves_every_artifact(tmp_path):
     assert gif.format == "GIF" and gif.n_frames > 10
     report = (out / "report.md").read_text()
     assert (run / "checkpoints" / "best.pt").is_file()
-    for promised in (out / "demos" / "synthetic", run / "checkpoints" / "latest.pt", run / "checkpoints" / "best.pt",
-                     run / "curve.png",
-                     out / "rollout.gif", "held-out episodes", "wall time", "env steps"):
+    for promised in (out / "demos" / "synthetic", run / "curve.png", out / "rollout.gif", "held-out episodes",
+                     "validation episodes: best.pt (", "; latest.pt (300 env steps): validation success",
+                     "wall time", "env steps"):
         assert str(promised) in report, (promised, report)
+    deployed = [p for p in (run / "checkpoints" / "best.pt", run / "checkpoints" / "latest.pt")
+                if f"checkpoint:={p}`" in report]
+    assert len(deployed) == 1, report           # one of the two is named as the one to deploy
     for name in ("record_sim", "synthetic_teleop", "demo_recorder", "train_sim", "dac_learner"):
         assert (out / "logs" / f"{name}.log").is_file(), name
 

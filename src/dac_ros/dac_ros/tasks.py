@@ -11,15 +11,60 @@ from typing import Any, Sequence
 KUKA_PREFIX = "Kuka"
 TOY_TASK = "point-reach"
 
-#: Training episodes of seed ``s`` reset with ``s * TRAIN_SEED_STRIDE + k`` (k = 0, 1, ...):
-#: one stream per seed, far enough apart that no two seeds of a study share an episode
-#: layout. Evaluation episodes use ``LoopConfig.eval_seed + i``, the same for every seed.
+# ------------------------------------------------------------------ seed streams
+# Every environment reset the project asks for belongs to one stream, and no two streams
+# share a seed, so no evaluation ever replays a layout a learner trained on or a
+# demonstration showed. The fixed streams are the same for every run seed, so runs of
+# different seeds are scored on the same layouts; the per-seed ones take one block per seed.
+
+#: Training episodes of run seed ``s``: ``train_seed(s) + k``. At most this many
+#: training episodes per run keep two seeds' streams apart.
 TRAIN_SEED_STRIDE = 100_003
+#: Evaluations during training (the curves, ``best.pt``): ``EVAL_SEED + i``.
+EVAL_SEED = 1_000_000
+#: Rollouts drawn for a GIF: ``SHOW_SEED + i``.
+SHOW_SEED = 2_000_000
+#: The held-out test of the checkpoint a user deploys: ``HELD_OUT_SEED + i``.
+HELD_OUT_SEED = 3_000_000
+#: Checkpoint selection, kept apart from the held-out test: ``VALIDATION_SEED + i``.
+VALIDATION_SEED = 4_000_000
+#: Demonstrations recorded for run seed ``s``: ``demo_seed(s) + k``.
+DEMO_SEED = 10_000_000
+#: Episodes per fixed stream, and demonstrations per seed, that stay inside their block.
+FIXED_STREAM_SIZE = 1_000_000
+DEMO_SEED_STRIDE = 10_000
+#: The fixed and demonstration streams live in ``[EVAL_SEED, RESERVED_END)``.
+RESERVED_END = 100_000_000
+#: Training streams of seeds that would reach into the reserved blocks start here instead:
+#: past every 32-bit seed, where the scripted experts' hashed episode seeds
+#: (``dac_kuka_sim.experts.episode_seeds``, 32 bits) never land.
+SHIFTED_TRAIN_BASE = 2 ** 32
+_UNSHIFTED_SEEDS = (EVAL_SEED - TRAIN_SEED_STRIDE) // TRAIN_SEED_STRIDE + 1  # seeds 0-9
+
+
+def _check_seed(seed: int) -> int:
+    if int(seed) != seed or seed < 0:
+        raise ValueError(f"a run seed is a non-negative integer, got {seed!r}")
+    return int(seed)
 
 
 def train_seed(seed: int) -> int:
-    """The first training-episode reset seed of a run with agent seed ``seed``."""
-    return int(seed) * TRAIN_SEED_STRIDE
+    """The first training-episode reset seed of a run with agent seed ``seed``.
+
+    ``seed * TRAIN_SEED_STRIDE``, below :data:`EVAL_SEED` for seeds 0-9, and from
+    :data:`SHIFTED_TRAIN_BASE` on for larger seeds.
+    """
+    seed = _check_seed(seed)
+    return seed * TRAIN_SEED_STRIDE + (0 if seed < _UNSHIFTED_SEEDS else SHIFTED_TRAIN_BASE)
+
+
+def demo_seed(seed: int) -> int:
+    """The first reset seed of the demonstrations recorded for run seed ``seed`` (below 9000)."""
+    seed = _check_seed(seed)
+    limit = (RESERVED_END - DEMO_SEED) // DEMO_SEED_STRIDE
+    if seed >= limit:
+        raise ValueError(f"demonstration seeds go up to {limit - 1}, got {seed}")
+    return DEMO_SEED + seed * DEMO_SEED_STRIDE
 
 
 def make_env(task: str, env_kwargs: dict[str, Any] | None = None) -> Any:

@@ -63,6 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
     algo.add_argument("--algo", default="dac", choices=sorted(VARIANT_HELP),
                       help="; ".join(f"{k}: {v}" for k, v in VARIANT_HELP.items()))
     algo.add_argument("--seed", type=int, default=0, help="seed of the agent and the training episodes")
+    algo.add_argument("--absorbing-weight", type=float, default=agent.expert_absorbing_weight,
+                      help=AgentConfig.__dataclass_fields__["expert_absorbing_weight"].metadata["help"])
     algo.add_argument("--critic-layer-norm", action="store_true",
                       help="layer normalisation before every hidden ReLU of the critics (bounds Q's "
                            "extrapolation; off in the paper)")
@@ -122,7 +124,8 @@ def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
     else:
         assert args.algo in VARIANTS
         base = AgentConfig(subsampling=subsampling, normalize_observations=args.normalize_obs,
-                           keep_idle_expert_steps=args.keep_idle, start_steps=args.start_steps, schedule=args.schedule,
+                           keep_idle_expert_steps=args.keep_idle,
+                           expert_absorbing_weight=args.absorbing_weight, start_steps=args.start_steps, schedule=args.schedule,
                            updates_per_step=args.updates_per_step, device=args.device,
                            td3=TD3Config(actor_hidden=hidden, critic_hidden=hidden,
                                          critic_layer_norm=args.critic_layer_norm, gamma=args.gamma),

@@ -162,10 +162,12 @@ def drop_idle(transitions: Transitions) -> Transitions:
 
 
 def expert_transitions(episodes: list[Episode], absorbing: bool = True, subsampling: int = 1,
-                       rng: np.random.Generator | None = None, keep_idle: bool = False) -> Transitions:
+                       rng: np.random.Generator | None = None, keep_idle: bool = False,
+                       absorbing_weight: float = 1.0) -> Transitions:
     """Wrap and subsample expert episodes, a fresh random offset per episode.
 
-    Idle transitions are dropped first (see :func:`drop_idle`) unless ``keep_idle``.
+    Idle transitions are dropped first (see :func:`drop_idle`) unless ``keep_idle``; the
+    absorbing transitions' weights are multiplied by ``absorbing_weight``.
     """
     if not episodes:
         raise ValueError("no expert episodes")
@@ -177,4 +179,9 @@ def expert_transitions(episodes: list[Episode], absorbing: bool = True, subsampl
             wrapped = drop_idle(wrapped)
         offset = int(rng.integers(subsampling)) if subsampling > 1 else 0
         parts.append(subsample(wrapped, subsampling, offset))
-    return Transitions.concatenate(parts)
+    data = Transitions.concatenate(parts)
+    if absorbing_weight != 1.0:
+        weights = data.weights.copy()
+        weights[data.masks == ABSORBING] *= absorbing_weight
+        data = data._replace(weights=weights)
+    return data

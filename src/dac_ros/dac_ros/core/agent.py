@@ -117,7 +117,8 @@ class DACAgent:
         first = self.expert is None
         rng = np.random.default_rng([self.seed, 1] if first else [self.seed, 2, len(self.expert)])
         data = expert_transitions(episodes, absorbing=cfg.absorbing, subsampling=cfg.subsampling, rng=rng,
-                                  keep_idle=cfg.keep_idle_expert_steps)
+                                  keep_idle=cfg.keep_idle_expert_steps,
+                                  absorbing_weight=cfg.expert_absorbing_weight)
         if first and cfg.normalize_observations:
             stats = expert_transitions(episodes, absorbing=cfg.absorbing, subsampling=1,
                                        keep_idle=cfg.keep_idle_expert_steps)

@@ -76,6 +76,14 @@ class AgentConfig:
     keep_idle_expert_steps: bool = documented(False, "keep demonstration steps whose action is zero (teleoperation "
                                              "pauses); by default they are dropped from the expert buffer, "
                                              "which otherwise rewards standing still")
+    expert_absorbing_weight: float = documented(1.0, "weight of the demonstrations' absorbing transitions in the "
+                                               "discriminator loss (paper: 1). The discriminator scores the "
+                                               "absorbing state by how often each side ends its episodes, so a "
+                                               "policy that finishes faster than slow demonstrations is "
+                                               "taught to linger; with w, finishing up to w times as often "
+                                               "per step as the demonstrations still earns a positive "
+                                               "reward (teleoperated demonstrations: 4, see the benchmark "
+                                               "report)", check=positive)
     normalize_observations: bool = documented(False, "standardise observations with the expert's mean and std (Orsini "
                                              "et al. 2021); off in the paper")
     start_steps: int = documented(1000, "uniformly random exploration steps before training starts (paper: 1000)", check=non_negative)

@@ -1,0 +1,223 @@
+"""Late decay: does DAC keep the success it reached, from teleoperated demonstrations?
+
+    source tools/env.sh && python benchmarks/bench_decay.py [--seeds 0 1 2] [--steps 18000] [--jobs 2]
+    python benchmarks/bench_decay.py --report-only          # the report from the runs there are
+
+1. Records ``--demos`` Kuka-Reach demonstrations with the synthetic 6-DOF operator (the
+   novice preset), through the real nodes, as ``make demo`` does (``tools/demo.py``'s
+   record stage, layouts ``dac_ros.tasks.demo_seed(0) + k``), into ``<work>/demos``, once.
+2. Trains every variant on them with ``dac_train``, one process per run, ``--jobs`` at a
+   time, each in ``<work>/<variant>-s<seed>``: an interrupted run is resumed from its
+   checkpoint, a finished one is kept, so the benchmark can be run again to go on.
+3. Reads each run's ``metrics.jsonl``: env steps to 90 %, best and final success, the
+   success at 3x the steps to 90 % (the goal: within 5 points of the best there, and at
+   the end), and the learned absorbing-state reward along the way (the diagnosis).
+
+Writes the section ``decay`` of REPORT.md, ``results/decay.json`` and two plots.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(ROOT / "tools"))
+from report import markdown_table, write_section  # noqa: E402
+
+TASK = "KukaReach-v0"
+#: Variant name -> (dac_train flags, what it is).
+VARIANTS = {
+    "paper": ([], "the paper's settings"),
+    "absorbing-weight-4": (["--absorbing-weight", "4"], "the demonstrations' absorbing transitions weighted 4"),
+}
+PLOT = HERE / "plots" / "decay.png"
+PLOT_ABSORBING = HERE / "plots" / "decay_absorbing.png"
+
+
+def record(work: Path, demos: int) -> Path:
+    """The demonstrations, recorded once into ``work/demos/synthetic``."""
+    import demo
+
+    session = work / "demos" / "synthetic"
+    if (work / "demos" / "done").exists():
+        return session
+    logs = work / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    procs = demo.Processes(logs)
+    try:
+        demo.record(procs, argparse.Namespace(task=TASK, seed=0, operator="novice", demos=demos), work / "demos")
+    finally:
+        procs.stop_all()
+    (work / "demos" / "done").write_text("")
+    return session
+
+
+def finished(run_dir: Path, steps: int) -> bool:
+    evals = [r for r in rows(run_dir) if r.get("kind") == "eval"]
+    return bool(evals) and evals[-1]["env_steps"] >= steps
+
+
+def rows(run_dir: Path) -> list[dict[str, Any]]:
+    path = run_dir / "metrics.jsonl"
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return out
+
+
+def command(args: argparse.Namespace, session: Path, variant: str, seed: int) -> list[str]:
+    run_dir = args.work / f"{variant}-s{seed}"
+    if (run_dir / "checkpoints" / "latest.pt").exists():
+        return [sys.executable, "-m", "dac_ros.train_cli", "--resume", str(run_dir), "--steps", str(args.steps),
+                "--no-progress"]
+    return [sys.executable, "-m", "dac_ros.train_cli", "--task", TASK, "--demo-source", str(session),
+            "--demos", str(args.demos), "--algo", "dac", "--seed", str(seed), "--steps", str(args.steps),
+            "--eval-every", str(args.eval_every), "--dense-eval-until", "0",
+            "--eval-episodes", str(args.eval_episodes), "--checkpoint-every", "1000",
+            "--run-dir", str(run_dir), "--no-progress", *VARIANTS[variant][0]]
+
+
+def train_all(args: argparse.Namespace, session: Path) -> None:
+    todo = [(v, s) for v in args.variants for s in args.seeds
+            if not finished(args.work / f"{v}-s{s}", args.steps)]
+    print(f"training: {len(todo)} runs to go, {args.jobs} at a time", flush=True)
+    running: list[tuple[str, int, subprocess.Popen, float]] = []
+    while todo or running:
+        while todo and len(running) < args.jobs:
+            variant, seed = todo.pop(0)
+            log = open(args.work / f"{variant}-s{seed}.log", "a")
+            proc = subprocess.Popen(command(args, session, variant, seed), stdout=log, stderr=subprocess.STDOUT,
+                                    env={**os.environ, "OMP_NUM_THREADS": "1"})
+            running.append((variant, seed, proc, time.monotonic()))
+            print(f"  started {variant} seed {seed}", flush=True)
+        time.sleep(5)
+        for item in list(running):
+            variant, seed, proc, started = item
+            if proc.poll() is None:
+                continue
+            running.remove(item)
+            state = "done" if proc.returncode == 0 else f"FAILED ({proc.returncode})"
+            print(f"  {variant} seed {seed}: {state} in {(time.monotonic() - started) / 60:.1f} min", flush=True)
+
+
+def summarise(run_dir: Path) -> dict[str, Any] | None:
+    metrics = rows(run_dir)
+    evals = [r for r in metrics if r.get("kind") == "eval"]
+    if not evals:
+        return None
+    steps = [r["env_steps"] for r in evals]
+    success = [r["success_rate"] for r in evals]
+    reach = next((s for s, v in zip(steps, success) if v >= 0.9), None)
+    best = max(success)
+    at_3x = None
+    if reach is not None and 3 * reach <= steps[-1]:
+        at_3x = next(v for s, v in zip(steps, success) if s >= 3 * reach)
+    absorbing = [(r["env_steps"], r["absorbing_reward"]) for r in metrics
+                 if r.get("kind") == "episode" and "absorbing_reward" in r]
+    return {"steps": steps, "success": success, "lengths": [r["mean_length"] for r in evals], "reach_90": reach,
+            "best": best, "final": success[-1], "at_3x": at_3x, "absorbing": absorbing,
+            "last_step": steps[-1]}
+
+
+def holds(s: dict[str, Any]) -> bool:
+    return s["at_3x"] is not None and s["at_3x"] >= s["best"] - 0.05 and s["final"] >= s["best"] - 0.05
+
+
+def report(args: argparse.Namespace, runs: dict[str, dict[int, dict[str, Any]]], demo_note: str) -> None:
+    from dac_ros.plotting import plot_seed_curves
+
+    table, curves, absorbing, headline = [], {}, {}, []
+    for variant, by_seed in runs.items():
+        seeds = sorted(by_seed)
+        if not seeds:
+            continue
+        rs = [by_seed[s] for s in seeds]
+        fmt = lambda xs: ", ".join("-" if x is None else (f"{x:.2f}" if isinstance(x, float) else str(x)) for x in xs)  # noqa: E731
+        held = sum(holds(r) for r in rs)
+        complete = all(r["last_step"] >= args.steps for r in rs)
+        table.append([variant, VARIANTS[variant][1], ", ".join(map(str, seeds)),
+                      fmt([r["reach_90"] for r in rs]).replace("-", "never"), fmt([r["best"] for r in rs]),
+                      fmt([r["at_3x"] for r in rs]), fmt([r["final"] for r in rs]),
+                      ", ".join(f"{r['lengths'][-1]:.1f}" for r in rs),
+                      f"{held} of {len(rs)}" + ("" if complete else " (runs not finished)")])
+        curves[variant] = [(r["steps"], r["success"]) for r in rs]
+        absorbing[variant] = [([x for x, _ in r["absorbing"]], [y for _, y in r["absorbing"]]) for r in rs
+                              if r["absorbing"]]
+        headline.append(f"{variant}: final {fmt([r['final'] for r in rs])} (best {fmt([r['best'] for r in rs])}), "
+                        f"holds on {held} of {len(rs)}")
+    PLOT.parent.mkdir(exist_ok=True)
+    plot_seed_curves(curves, PLOT, f"DAC on {TASK} from {args.demos} synthetic-teleop demonstrations",
+                     "evaluation success rate", hline=0.9)
+    plot_seed_curves(absorbing, PLOT_ABSORBING, "learned reward of the absorbing state, r(s_a, 0)",
+                     "absorbing reward", hline=0.0)
+    seeds = " ".join(map(str, args.seeds))
+    body = (
+        f"Command: `python benchmarks/bench_decay.py --seeds {seeds} --steps {args.steps} --demos {args.demos}` "
+        f"(one `dac_train` process per run, two at a time, one torch thread each; resumable). "
+        f"{demo_note} Every run: DAC, the paper's settings except the variant's, {args.steps} env steps, "
+        f"evaluated every {args.eval_every} env steps on {args.eval_episodes} noise-free episodes of the 50-step task. "
+        f"*at 3x*: the first evaluation at or after 3 times the steps to 90 %. *holds*: success there and at the "
+        f"end within 5 points of the run's best (the goal).\n\n"
+        + markdown_table(["variant", "what", "seeds", "env steps to 90 %", "best", "at 3x", "final",
+                          "final mean length", "holds"], table)
+        + f"\n\n![success curves](plots/{PLOT.name})\n\n![absorbing reward](plots/{PLOT_ABSORBING.name})\n")
+    write_section("decay", "Late decay from teleoperated demonstrations", body,
+                  {"runs": {v: {str(s): r for s, r in by.items()} for v, by in runs.items()},
+                   "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}},
+                  headline="; ".join(headline))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--steps", type=int, default=18_000,
+                        help="env steps per run: 3 times the steps to 90 % and more")
+    parser.add_argument("--demos", type=int, default=20)
+    parser.add_argument("--eval-every", type=int, default=500)
+    parser.add_argument("--eval-episodes", type=int, default=30)
+    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench_decay",
+                        help="where the demonstrations and the runs are kept (resumable)")
+    parser.add_argument("--report-only", action="store_true", help="write the report from the runs there are")
+    args = parser.parse_args()
+    args.work = args.work.resolve()
+    args.work.mkdir(parents=True, exist_ok=True)
+    os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(101, 200)))
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    session = args.work / "demos" / "synthetic"
+    if not args.report_only:
+        session = record(args.work, args.demos)
+        train_all(args, session)
+    from dac_ros.tasks import load_demonstrations
+
+    demos = load_demonstrations(TASK, session)
+    lengths = [len(d) for d in demos]
+    idle = sum(int((np.abs(d.actions).max(axis=1) <= 1e-6).sum()) for d in demos)
+    demo_note = (f"Demonstrations: {len(demos)} episodes by the synthetic operator (novice), {sum(lengths)} steps, "
+                 f"length median {np.median(lengths):.0f} (range {min(lengths)}-{max(lengths)}), {idle} of them "
+                 f"idle (zero action, dropped from the expert buffer).")
+    runs = {v: {s: r for s in args.seeds if (r := summarise(args.work / f"{v}-s{s}")) is not None}
+            for v in args.variants}
+    report(args, runs, demo_note)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

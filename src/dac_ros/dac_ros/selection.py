@@ -1,0 +1,63 @@
+"""Which checkpoint to deploy, chosen on layouts of its own.
+
+A run leaves two candidates: ``best.pt``, the agent at its best evaluation, and ``latest.pt``,
+the agent at the end. The learner's evaluations picked ``best.pt`` out of many, on the same
+few layouts each time, so its figure flatters it. Here each candidate is scored afresh on the
+validation layouts (:data:`dac_ros.tasks.VALIDATION_SEED`), which neither training nor those
+evaluations used, and the better one is chosen; on a tie, the one trained longer. A figure to
+report then comes from a third set, the held-out layouts, which chose nothing.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from dac_ros.run_dir import Run, load_checkpoint
+from dac_ros.tasks import VALIDATION_SEED
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One checkpoint and how it scored: ``training`` (its evaluation during training, if it
+    had one) and ``validation`` (the rows of :meth:`EvalResult.as_dict`)."""
+
+    name: str
+    path: Path
+    env_steps: int
+    training: float | None
+    validation: dict[str, Any]
+
+    def line(self) -> str:
+        trained = "" if self.training is None else f", {self.training:.2f} during training"
+        return (f"{self.name} ({self.env_steps} env steps): validation success "
+                f"{self.validation['success_rate']:.2f}{trained}")
+
+
+def choose_checkpoint(run: Run, make_env: Callable[[], Any], episodes: int,
+                      seed: int = VALIDATION_SEED) -> tuple[Candidate, list[Candidate]]:
+    """Score ``run``'s ``best.pt`` and ``latest.pt`` on ``episodes`` validation layouts (seeds
+    ``seed + i``) in an environment from ``make_env``; returns the chosen one and all of them."""
+    from dac_ros.core.agent import DACAgent
+    from dac_ros.core.evaluation import evaluate
+
+    if episodes < 1:
+        raise ValueError(f"validation needs at least one episode, got {episodes}")
+    candidates = []
+    for name, path in (("best.pt", run.best), ("latest.pt", run.latest)):
+        if not path.exists():
+            continue
+        state = load_checkpoint(path)
+        agent = DACAgent.from_state_dict(state)
+        env = make_env()
+        try:
+            result = evaluate(env, lambda obs: agent.act(obs, explore=False), episodes, seed)
+        finally:
+            env.close()
+        training = state.get("evaluation", {}).get("success_rate")
+        candidates.append(Candidate(name, path, int(agent.env_steps), None if training is None else float(training),
+                                    result.as_dict()))
+    if not candidates:
+        raise FileNotFoundError(f"{run.checkpoints}: no checkpoint to choose from")
+    chosen = max(candidates, key=lambda c: (c.validation["success_rate"], c.validation["mean_return"], c.env_steps))
+    return chosen, candidates
