@@ -130,7 +130,9 @@ def summarise(run_dir: Path) -> dict[str, Any] | None:
         at_3x = next(v for s, v in zip(steps, success) if s >= 3 * reach)
     absorbing = [(r["env_steps"], r["absorbing_reward"]) for r in metrics
                  if r.get("kind") == "episode" and "absorbing_reward" in r]
-    return {"steps": steps, "success": success, "lengths": [r["mean_length"] for r in evals], "reach_90": reach,
+    after = [v for s, v in zip(steps, success) if reach is not None and s >= reach]
+    return {"steps": steps, "success": success, "lowest_after_90": min(after) if after else None,
+            "absorbing_final": absorbing[-1][1] if absorbing else None, "lengths": [r["mean_length"] for r in evals], "reach_90": reach,
             "best": best, "final": success[-1], "at_3x": at_3x, "absorbing": absorbing,
             "last_step": steps[-1]}
 
@@ -153,7 +155,8 @@ def report(args: argparse.Namespace, runs: dict[str, dict[int, dict[str, Any]]],
         complete = all(r["last_step"] >= args.steps for r in rs)
         table.append([variant, VARIANTS[variant][1], ", ".join(map(str, seeds)),
                       fmt([r["reach_90"] for r in rs]).replace("-", "never"), fmt([r["best"] for r in rs]),
-                      fmt([r["at_3x"] for r in rs]), fmt([r["final"] for r in rs]),
+                      fmt([r["lowest_after_90"] for r in rs]), fmt([r["at_3x"] for r in rs]),
+                      fmt([r["final"] for r in rs]), fmt([r["absorbing_final"] for r in rs]),
                       ", ".join(f"{r['lengths'][-1]:.1f}" for r in rs),
                       f"{held} of {len(rs)}" + ("" if complete else " (runs not finished)")])
         curves[variant] = [(r["steps"], r["success"]) for r in rs]
@@ -174,8 +177,18 @@ def report(args: argparse.Namespace, runs: dict[str, dict[int, dict[str, Any]]],
         f"evaluated every {args.eval_every} env steps on {args.eval_episodes} noise-free episodes of the 50-step task. "
         f"*at 3x*: the first evaluation at or after 3 times the steps to 90 %. *holds*: success there and at the "
         f"end within 5 points of the run's best (the goal).\n\n"
-        + markdown_table(["variant", "what", "seeds", "env steps to 90 %", "best", "at 3x", "final",
-                          "final mean length", "holds"], table)
+        + markdown_table(["variant", "what", "seeds", "env steps to 90 %", "best", "lowest after 90 %", "at 3x",
+                          "final", "absorbing reward at the end", "final mean length", "holds"], table)
+        + "\n\nWhy it decays. The discriminator sees the absorbing state in both buffers and scores it by how "
+        "often each side ends its episodes per transition. The operator's episodes are slow (pauses, "
+        "hesitations, a slow final approach), so once the policy finishes in a handful of steps its buffer "
+        "holds the absorbing state more often than the demonstrations do, and the learned absorbing reward "
+        "r(s_a, 0) falls from positive to about zero or below (the second plot): finishing stops paying, and "
+        "the policy learns to linger near the block, as the demonstrations' slow approach does, until some "
+        "evaluation episodes run into the 50-step limit (their mean length grows). The success then swings "
+        "with the absorbing reward. Weighting the demonstrations' absorbing transitions by w tells the "
+        "discriminator that finishing up to w times as often as the operator is still expert-like; the "
+        "absorbing reward stays positive and the policy keeps finishing at full speed."
         + f"\n\n![success curves](plots/{PLOT.name})\n\n![absorbing reward](plots/{PLOT_ABSORBING.name})\n")
     write_section("decay", "Late decay from teleoperated demonstrations", body,
                   {"runs": {v: {str(s): r for s, r in by.items()} for v, by in runs.items()},
