@@ -18,7 +18,6 @@ Writes the section ``decay`` of REPORT.md, ``results/decay.json`` and two plots.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import random
 import subprocess
@@ -64,21 +63,10 @@ def record(work: Path, demos: int) -> Path:
 
 
 def finished(run_dir: Path, steps: int) -> bool:
-    evals = [r for r in rows(run_dir) if r.get("kind") == "eval"]
+    from dac_ros.run_dir import Run
+
+    evals = Run(run_dir).evaluations()
     return bool(evals) and evals[-1]["env_steps"] >= steps
-
-
-def rows(run_dir: Path) -> list[dict[str, Any]]:
-    path = run_dir / "metrics.jsonl"
-    if not path.exists():
-        return []
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
-    return out
 
 
 def command(args: argparse.Namespace, session: Path, variant: str, seed: int) -> list[str]:
@@ -117,13 +105,16 @@ def train_all(args: argparse.Namespace, session: Path) -> None:
 
 
 def summarise(run_dir: Path) -> dict[str, Any] | None:
-    metrics = rows(run_dir)
+    from dac_ros.core.training import first_step_reaching
+    from dac_ros.run_dir import Run
+
+    metrics = Run(run_dir).rows()
     evals = [r for r in metrics if r.get("kind") == "eval"]
     if not evals:
         return None
     steps = [r["env_steps"] for r in evals]
     success = [r["success_rate"] for r in evals]
-    reach = next((s for s, v in zip(steps, success) if v >= 0.9), None)
+    reach = first_step_reaching(evals, "success_rate", 0.9)
     best = max(success)
     at_3x = None
     if reach is not None and 3 * reach <= steps[-1]:
@@ -218,11 +209,12 @@ def main() -> int:
     if not args.report_only:
         session = record(args.work, args.demos)
         train_all(args, session)
+    from dac_ros.core.absorbing import IDLE_ACTION
     from dac_ros.tasks import load_demonstrations
 
     demos = load_demonstrations(TASK, session)
     lengths = [len(d) for d in demos]
-    idle = sum(int((np.abs(d.actions).max(axis=1) <= 1e-6).sum()) for d in demos)
+    idle = sum(int((np.abs(d.actions).max(axis=1) <= IDLE_ACTION).sum()) for d in demos)
     demo_note = (f"Demonstrations: {len(demos)} episodes by the synthetic operator (novice), {sum(lengths)} steps, "
                  f"length median {np.median(lengths):.0f} (range {min(lengths)}-{max(lengths)}), {idle} of them "
                  f"idle (zero action, dropped from the expert buffer).")

@@ -154,26 +154,13 @@ def choose(args: argparse.Namespace, run_dir: Path):
     return choose_checkpoint(Run(run_dir), lambda: make_env(args.task), args.validation_episodes)
 
 
-def load_agent(checkpoint: Path):
-    import torch
-
-    from dac_ros.core.agent import DACAgent
-
-    return DACAgent.from_state_dict(torch.load(checkpoint, weights_only=True))
-
-
 def held_out_evaluation(agent, task: str, episodes: int, seed: int) -> dict:
     """Success of ``agent``'s noise-free policy on ``episodes`` layouts never used in training
     or in the learner's evaluations (those chose the checkpoint, so they would flatter it)."""
-    import gymnasium as gym
+    from dac_ros.selection import score
+    from dac_ros.tasks import make_env
 
-    import dac_kuka_sim  # noqa: F401  (registers the tasks)
-    from dac_ros.core.evaluation import evaluate
-
-    env = gym.make(f"dac_kuka_sim/{task}")
-    result = evaluate(env, lambda obs: agent.act(obs, explore=False), episodes, seed)
-    env.close()
-    return {"episodes": episodes, **result.as_dict()}
+    return {"episodes": episodes, **score(agent, lambda: make_env(task), episodes, seed)}
 
 
 def rollout_gif(agent, task: str, path: Path, episodes: int, seed: int) -> dict:
@@ -251,9 +238,8 @@ def main() -> int:
         chosen, candidates = choose(args, run_dir)
         for candidate in candidates:
             say(f"validate: {candidate.line()}")
-        checkpoint = chosen.path
+        checkpoint, agent = chosen.path, chosen.agent
         say(f"evaluating {chosen.name} on {args.test_episodes} held-out layouts")
-        agent = load_agent(checkpoint)
         test = held_out_evaluation(agent, args.task, args.test_episodes, seed=HELD_OUT_SEED)
         say("rendering a rollout of it")
         gif = out / "rollout.gif"

@@ -9,7 +9,7 @@ report then comes from a third set, the held-out layouts, which chose nothing.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
@@ -19,14 +19,19 @@ from dac_ros.tasks import VALIDATION_SEED
 
 @dataclass(frozen=True)
 class Candidate:
-    """One checkpoint and how it scored: ``training`` (its evaluation during training, if it
-    had one) and ``validation`` (the rows of :meth:`EvalResult.as_dict`)."""
+    """One checkpoint, its agent (loaded once, to score and then to use) and how it scored:
+    ``training`` (its evaluation during training, if it had one) and ``validation`` (the rows
+    of :meth:`EvalResult.as_dict`)."""
 
     name: str
     path: Path
-    env_steps: int
-    training: float | None
-    validation: dict[str, Any]
+    agent: Any = field(repr=False, compare=False)
+    training: float | None = None
+    validation: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def env_steps(self) -> int:
+        return int(self.agent.env_steps)
 
     def line(self) -> str:
         trained = "" if self.training is None else f", {self.training:.2f} during training"
@@ -34,12 +39,23 @@ class Candidate:
                 f"{self.validation['success_rate']:.2f}{trained}")
 
 
+def score(agent: Any, make_env: Callable[[], Any], episodes: int, seed: int) -> dict[str, Any]:
+    """``agent``'s noise-free policy on ``episodes`` layouts (seeds ``seed + i``) of a fresh
+    environment from ``make_env``: the keys of :meth:`EvalResult.as_dict`."""
+    from dac_ros.core.evaluation import evaluate
+
+    env = make_env()
+    try:
+        return evaluate(env, lambda obs: agent.act(obs, explore=False), episodes, seed).as_dict()
+    finally:
+        env.close()
+
+
 def choose_checkpoint(run: Run, make_env: Callable[[], Any], episodes: int,
                       seed: int = VALIDATION_SEED) -> tuple[Candidate, list[Candidate]]:
     """Score ``run``'s ``best.pt`` and ``latest.pt`` on ``episodes`` validation layouts (seeds
     ``seed + i``) in an environment from ``make_env``; returns the chosen one and all of them."""
     from dac_ros.core.agent import DACAgent
-    from dac_ros.core.evaluation import evaluate
 
     if episodes < 1:
         raise ValueError(f"validation needs at least one episode, got {episodes}")
@@ -49,14 +65,9 @@ def choose_checkpoint(run: Run, make_env: Callable[[], Any], episodes: int,
             continue
         state = load_checkpoint(path)
         agent = DACAgent.from_state_dict(state)
-        env = make_env()
-        try:
-            result = evaluate(env, lambda obs: agent.act(obs, explore=False), episodes, seed)
-        finally:
-            env.close()
         training = state.get("evaluation", {}).get("success_rate")
-        candidates.append(Candidate(name, path, int(agent.env_steps), None if training is None else float(training),
-                                    result.as_dict()))
+        candidates.append(Candidate(name, path, agent, None if training is None else float(training),
+                                    score(agent, make_env, episodes, seed)))
     if not candidates:
         raise FileNotFoundError(f"{run.checkpoints}: no checkpoint to choose from")
     chosen = max(candidates, key=lambda c: (c.validation["success_rate"], c.validation["mean_return"], c.env_steps))

@@ -30,8 +30,7 @@ HELD_OUT_SEED = 3_000_000
 VALIDATION_SEED = 4_000_000
 #: Demonstrations recorded for run seed ``s``: ``demo_seed(s) + k``.
 DEMO_SEED = 10_000_000
-#: Episodes per fixed stream, and demonstrations per seed, that stay inside their block.
-FIXED_STREAM_SIZE = 1_000_000
+#: Demonstrations per seed that stay inside the seed's block.
 DEMO_SEED_STRIDE = 10_000
 #: The fixed and demonstration streams live in ``[EVAL_SEED, RESERVED_END)``.
 RESERVED_END = 100_000_000

@@ -38,7 +38,7 @@ class Transitions(NamedTuple):
         next_observations: ``(N, obs_dim + 1)``.
         rewards: ``(N,)`` environment rewards (0 on absorbing rows; unused by imitation).
         masks: ``(N,)`` in {1, 0, -1}, see the module docstring.
-        weights: ``(N,)`` sample weights for the discriminator loss (1 unless subsampled).
+        weights: ``(N,)`` sample weights for the discriminator loss (1 unless subsampled or weighted).
     """
 
     observations: np.ndarray
@@ -137,10 +137,16 @@ def subsample(transitions: Transitions, rate: int, offset: int) -> Transitions:
     keep = np.zeros(transitions.size, dtype=bool)
     keep[ordinary[offset::rate]] = True
     keep |= absorbing_rows
-    kept = transitions.select(keep)
-    weights = kept.weights.copy()
-    weights[kept.masks == ABSORBING] /= rate
-    return kept._replace(weights=weights)
+    return scale_absorbing_weights(transitions.select(keep), 1.0 / rate)
+
+
+def scale_absorbing_weights(transitions: Transitions, factor: float) -> Transitions:
+    """The transitions with the weights of their absorbing rows multiplied by ``factor``."""
+    if factor == 1.0:
+        return transitions
+    weights = transitions.weights.copy()
+    weights[transitions.masks == ABSORBING] *= factor
+    return transitions._replace(weights=weights)
 
 
 #: An action whose every component is at most this in magnitude is idle (a zero displacement).
@@ -179,9 +185,4 @@ def expert_transitions(episodes: list[Episode], absorbing: bool = True, subsampl
             wrapped = drop_idle(wrapped)
         offset = int(rng.integers(subsampling)) if subsampling > 1 else 0
         parts.append(subsample(wrapped, subsampling, offset))
-    data = Transitions.concatenate(parts)
-    if absorbing_weight != 1.0:
-        weights = data.weights.copy()
-        weights[data.masks == ABSORBING] *= absorbing_weight
-        data = data._replace(weights=weights)
-    return data
+    return scale_absorbing_weights(Transitions.concatenate(parts), absorbing_weight)
