@@ -11,8 +11,9 @@ are in ``<out>/logs``):
    ``demo_recorder`` (one bag per episode under ``<out>/demos/<session>``);
 2. **train**: ``kuka_sim`` (lockstep) and ``dac_learner`` (mode train, the
    bags as demonstrations); the learner evaluates without noise as it goes and
-   exits at the step budget, leaving ``<out>/run`` (config, metrics,
-   checkpoints, learning curve);
+   exits at the step budget, or sooner once ``--stop-patience`` evaluations in a
+   row (3, of ``--eval-episodes`` layouts each) reach ``--stop-at-success``
+   (0.9), leaving ``<out>/run`` (config, metrics, checkpoints, learning curve);
 3. **report**: the checkpoint to deploy, ``checkpoints/best.pt`` (the agent at
    its best evaluation) or ``latest.pt``, whichever does better on validation
    layouts (``dac_ros.selection``: the learner's own evaluations chose
@@ -124,7 +125,8 @@ def train(procs: Processes, args: argparse.Namespace, session: Path, run_dir: Pa
                           f"run_dir:={run_dir}", f"eval_episodes:={args.eval_episodes}",
                           f"eval_every:={args.eval_every}", f"dense_eval_every:={args.eval_every}",
                           f"dense_eval_until:={args.steps}", f"checkpoint_every:={args.eval_every}",
-                          f"agent.expert_absorbing_weight:={float(args.absorbing_weight)}")
+                          f"agent.expert_absorbing_weight:={float(args.absorbing_weight)}",
+                          f"stop_at_success:={float(args.stop_at_success)}", f"stop_patience:={args.stop_patience}")
     run = Run(run_dir)
     seen = 0
 
@@ -193,6 +195,8 @@ def _interrupt(signum: int, frame: object) -> None:
 
 
 def main() -> int:
+    from dac_ros.core.training import LoopConfig
+
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("--task", default="KukaReach-v0", help="KukaReach-v0 or KukaPushNext-v0")
@@ -205,7 +209,12 @@ def main() -> int:
                         help="the learner's agent.expert_absorbing_weight: 4 for teleoperated demonstrations, "
                              "which keeps DAC from learning to linger (the paper: 1; benchmarks/REPORT.md, "
                              "late decay)")
-    parser.add_argument("--eval-every", type=int, default=1000, help="environment steps between evaluations")
+    parser.add_argument("--eval-every", type=int, default=500, help="environment steps between evaluations")
+    loop_fields = LoopConfig.__dataclass_fields__
+    parser.add_argument("--stop-at-success", type=float, default=0.9,
+                        help=loop_fields["stop_at_success"].metadata["help"] + "; the learner's stop_at_success")
+    parser.add_argument("--stop-patience", type=int, default=LoopConfig.stop_patience,
+                        help=loop_fields["stop_patience"].metadata["help"])
     parser.add_argument("--eval-episodes", type=int, default=30, help="noise-free episodes per evaluation")
     parser.add_argument("--validation-episodes", type=int, default=50,
                         help="validation episodes that choose the checkpoint to deploy (best.pt or latest.pt)")
@@ -256,10 +265,13 @@ def main() -> int:
     finally:
         procs.stop_all()
 
+    from dac_ros.core.training import early_stop_note, target_held
     from dac_ros.run_dir import Run
 
     evals = Run(run_dir).evaluations()
     last, best = evals[-1], max(evals, key=lambda r: r["success_rate"])
+    loop = LoopConfig(stop_at_success=args.stop_at_success, stop_patience=args.stop_patience)
+    stopped = early_stop_note(loop) if target_held(evals, loop) else ""
     total = time.monotonic() - start
     report = "\n".join([
         f"# dac-ros demo: {args.task}",
@@ -271,7 +283,7 @@ def main() -> int:
         + "; ".join(c.line() for c in candidates),
         f"- evaluations during training ({args.eval_episodes} noise-free episodes over ROS): best "
         f"{best['success_rate']:.2f} at {best['env_steps']} env steps, last {last['success_rate']:.2f} at "
-        f"{last['env_steps']} (of {args.steps})",
+        f"{last['env_steps']} (of {args.steps}" + (f"; {stopped})" if stopped else ")"),
         f"- wall time: {total:.0f} s (record {times['record']:.0f} s, train {times['train']:.0f} s, "
         f"report {times['report']:.0f} s)",
         f"- demonstrations: {args.demos} synthetic-teleop episodes ({args.operator} operator) in `{session}`",

@@ -8,7 +8,7 @@ from dac_ros.core import AgentConfig, DACAgent, TD3Config, variant
 from dac_ros.core.config import DiscriminatorConfig
 from dac_ros.core.evaluation import evaluate
 from dac_ros.core.toy import PointReach, point_reach_demonstrations
-from dac_ros.core.training import LoopConfig, TrainingLoop, first_step_reaching, next_eval_step
+from dac_ros.core.training import LoopConfig, TrainingLoop, first_step_reaching, next_eval_step, target_held
 from dac_ros.train_cli import main
 
 
@@ -42,6 +42,18 @@ def test_eval_schedule_is_dense_early():
     cfg = LoopConfig(eval_every=1000, dense_eval_every=250, dense_eval_until=1000)
     assert [next_eval_step(s, cfg) for s in (0, 249, 250, 999, 1000, 1500)] == [250, 250, 500, 1000, 2000, 2000]
     assert first_step_reaching([{"env_steps": 5, "s": 0.5}, {"env_steps": 9, "s": 0.95}], "s", 0.9) == 9
+
+
+def test_the_success_target_holds_only_for_patience_evaluations_in_a_row():
+    cfg = LoopConfig(stop_at_success=0.9, stop_patience=3)
+    rows = lambda *rates: [{"success_rate": r} for r in rates]  # noqa: E731
+    assert target_held(rows(0.2, 0.9, 0.95, 1.0), cfg)
+    assert not target_held(rows(1.0), cfg)                          # one lucky evaluation
+    assert not target_held(rows(1.0, 1.0), cfg)
+    assert not target_held(rows(1.0, 1.0, 0.89), cfg)               # the latest fell short
+    assert not target_held(rows(1.0, 0.8, 1.0, 1.0), cfg)           # not in a row
+    assert not target_held(rows(1.0, 1.0, 1.0), LoopConfig(stop_at_success=0.0))   # 0: never stops early
+    assert target_held(rows(0.5, 1.0), LoopConfig(stop_at_success=1.0, stop_patience=1))
 
 
 def test_evaluation_counts_success_and_return():
@@ -101,6 +113,19 @@ def test_trainer_flags_reach_the_agent_config():
 
     td3 = resolve_settings(build_parser().parse_args(["--task", "point-reach"]))["agent"]["td3"]
     assert td3["gamma"] == 0.99 and td3["critic_layer_norm"] is False   # the paper's settings by default
+    loop = resolve_settings(build_parser().parse_args(["--task", "point-reach"]))["loop"]
+    assert loop["stop_at_success"] == 0.0    # trains for --steps unless asked to stop early
+    loop = resolve_settings(build_parser().parse_args(["--task", "point-reach", "--stop-at-success", "0.9",
+                                                       "--stop-patience", "4"]))["loop"]
+    assert (loop["stop_at_success"], loop["stop_patience"]) == (0.9, 4)
     args = build_parser().parse_args(["--task", "point-reach", "--gamma", "0.95", "--critic-layer-norm"])
     td3 = resolve_settings(args)["agent"]["td3"]
     assert td3["gamma"] == 0.95 and td3["critic_layer_norm"] is True
+
+
+def test_an_impossible_success_target_is_one_line_and_exit_1(tmp_path, capsys):
+    assert main(["--task", "point-reach", "--stop-at-success", "1.5", "--run-dir", str(tmp_path / "r"),
+                 "--no-progress"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert "stop_at_success" in err and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "r").exists()

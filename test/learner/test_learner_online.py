@@ -2,6 +2,8 @@
 as the in-process trainer does when it runs one simulator with no update lag."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -188,28 +190,52 @@ def test_an_awaited_answer_times_out_once_per_period_and_counts_the_timeouts():
     assert Awaited(5.0).overdue(5.5, 1.0) is None                   # asked at 5.0, checked at 5.5
 
 
+def tick_through(learner: OnlineLearner, start: float, end: float, every: float = 0.1) -> list:
+    """Ticks at ``start + every``, ``start + 2 every``, ... up to ``end``, as a node ticks while it listens
+    (a sparser tick would read as the learner being busy); their outputs."""
+    outputs, t = [], start
+    while t < end - 1e-9:
+        t = min(t + every, end)
+        outputs += learner.tick(t)
+    return outputs
+
+
 def test_a_restarted_simulator_is_recovered_by_the_timeouts():
     learner, agent, cmd, args = started_learner(step_timeout=1.0, step_retries=1, peer_timeout=100.0)
     learner.on_transition(**args)
     episodes = agent.episodes
     # The new simulator answers the re-sent command with its own episode: refused, then the episode aborted.
-    learner.tick(1.5)
+    tick_through(learner, 0.0, 1.5)
     with pytest.raises(RejectedTransition):
         learner.on_transition(**{**args, "episode_id": 0})
-    outputs = learner.tick(2.6)
+    outputs = tick_through(learner, 1.5, 2.6)
     assert [type(o).__name__ for o in outputs] == ["Warning", "Reset"] and learner.aborted == {"no_step": 1}
     assert agent.env_steps == 1 and agent.episodes == episodes + 1   # its steps kept, the episode cut
 
 
 def test_a_lost_command_is_sent_again_then_the_episode_aborted():
     learner, agent, cmd, _ = started_learner(step_timeout=1.0, step_retries=2, peer_timeout=100.0)
-    assert learner.tick(0.5) == []                                   # within the timeout: nothing
-    for t in (1.6, 2.7):
-        warning, again = learner.tick(t)
+    assert tick_through(learner, 0.0, 1.0) == []                     # within the timeout: nothing
+    for start, end in ((1.0, 1.1), (1.1, 2.2)):
+        warning, again = tick_through(learner, start, end)
         assert "no transition for step 0" in warning.text
         assert isinstance(again, Command) and np.array_equal(again.action, cmd.action)
-    outputs = learner.tick(3.8)                                      # retries used up
+    outputs = tick_through(learner, 2.2, 3.3)                        # retries used up
     assert [type(o).__name__ for o in outputs] == ["Warning", "Reset"] and learner.aborted == {"no_step": 1}
+
+
+def test_time_the_learner_spent_busy_between_ticks_is_not_the_simulators_silence():
+    """A checkpoint written between two ticks: the transition that arrived meanwhile is still queued behind
+    the next tick, which must not send the command again (the simulator would step twice)."""
+    learner, agent, cmd, args = started_learner(step_timeout=1.0, step_retries=2, peer_timeout=5.0)
+    assert tick_through(learner, 0.0, 0.8) == []
+    assert learner.tick(8.0) == []                                   # 7.2 s busy: no re-send, not gone
+    learner.on_transition(**args)                                    # the queued transition, taken
+    assert agent.env_steps == 1 and learner.aborted == {}
+    # Listening again: the next command's wait counts from here.
+    assert tick_through(learner, 8.0, 9.0) == []
+    warning, again = tick_through(learner, 9.0, 9.2)
+    assert "no transition for step 1" in warning.text and isinstance(again, Command)
 
 
 def test_an_unanswered_reset_is_asked_again_and_a_silent_simulator_ends_the_run():
@@ -220,11 +246,11 @@ def test_an_unanswered_reset_is_asked_again_and_a_silent_simulator_ends_the_run(
                             OnlineConfig(loop=LOOP, liveness=LivenessConfig(reply_timeout=2.0, peer_timeout=10.0)))
     learner.tick(0.0)
     [first] = learner.start()
-    assert learner.tick(1.0) == []
-    warning, again = learner.tick(2.5)
+    assert tick_through(learner, 0.0, 2.0) == []
+    warning, again = tick_through(learner, 2.0, 2.5)
     assert "no answer from reset_episode" in warning.text and again == first
-    with pytest.raises(PeerGone, match="sent nothing for 11 s"):
-        learner.tick(11.0)
+    with pytest.raises(PeerGone, match="sent nothing for 10 s"):
+        tick_through(learner, 2.5, 11.0)
 
 
 def test_a_simulator_waits_while_updates_are_owed_and_goes_on_once_they_ran():
@@ -338,3 +364,58 @@ def test_a_whole_run_with_a_second_publisher_stores_only_the_simulators_steps_an
     for obs, act, nxt in zip(batch.obs[real], batch.act[real], batch.next_obs[real]):
         row = np.concatenate([obs[:d].numpy(), act.numpy(), nxt[:d].numpy()]).astype(np.float32)
         assert row.tobytes() in taken
+
+
+class ExpertAfter(DACAgent):
+    """A learning agent whose noise-free policy turns expert (straight to the goal) once it has taken
+    ``expert_from`` env steps: evaluations before that fail, those after succeed."""
+
+    expert_from = 300
+
+    def act(self, obs, explore):
+        if explore or self.env_steps < self.expert_from:
+            return super().act(obs, explore)
+        return np.clip(np.asarray(obs[2:]) / PointReach().step_size, -1, 1).astype(np.float32)
+
+
+def expert_after_agent() -> ExpertAfter:
+    reference = small_agent()
+    return ExpertAfter(PointReach.obs_dim, PointReach.act_dim, reference.config,
+                       point_reach_demonstrations(5, seed=1), seed=0)
+
+
+def test_training_stops_once_the_success_target_held_for_patience_evaluations_in_process_and_online():
+    loop = replace(LOOP, total_steps=3000, stop_at_success=0.9, stop_patience=3)
+    in_process = expert_after_agent()
+    reference = TrainingLoop(in_process, PointReach(), PointReach(), loop).run()
+    successes = [r["success_rate"] for r in reference]
+    first = successes.index(1.0)
+    assert reference[first]["env_steps"] >= ExpertAfter.expert_from and 0.0 not in successes[first:]
+    assert len(reference) == first + 3                     # the third success in a row was the last evaluation
+    assert in_process.env_steps == reference[-1]["env_steps"] < loop.total_steps   # nothing trained after it
+
+    online = expert_after_agent()
+    learner = OnlineLearner(online, ["sim0"], POINT_REACH_STEPS, OnlineConfig(loop=loop, max_update_lag=0))
+    FakeSims(["sim0"]).run(learner)
+    assert learner.stopped_early and learner.finished
+    assert [(r["env_steps"], r["success_rate"]) for r in learner.evaluation.rows] == \
+        [(r["env_steps"], r["success_rate"]) for r in reference]
+    assert online.env_steps == in_process.env_steps
+
+
+def test_a_run_that_stopped_early_does_not_train_again_on_resume():
+    loop = replace(LOOP, total_steps=3000, stop_at_success=0.9, stop_patience=2)
+    held = [{"env_steps": 100, "success_rate": 0.9}, {"env_steps": 200, "success_rate": 1.0}]
+    agent = small_agent()
+    agent.env_steps = 200                                   # as resumed from the checkpoint after those
+    assert TrainingLoop(agent, PointReach(), PointReach(), loop, earlier_evaluations=held).run() == []
+    assert agent.env_steps == 200
+    resumed = small_agent()
+    resumed.env_steps = 200
+    learner = OnlineLearner(resumed, ["sim0"], POINT_REACH_STEPS, OnlineConfig(loop=loop))
+    learner.restore_evaluations(held)
+    assert learner.start() == [] and learner.finished
+    # Not held: one lucky evaluation, then a worse one.
+    learner = OnlineLearner(small_agent(), ["sim0"], POINT_REACH_STEPS, OnlineConfig(loop=loop))
+    learner.restore_evaluations([held[1], {"env_steps": 300, "success_rate": 0.5}])
+    assert not learner.finished and len(learner.start()) == 1

@@ -45,6 +45,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 
+from dac_ros.core.training import early_stop_note
 from dac_ros.learner import Command, LearnerSettings, Rejected, Reset, Warning
 from dac_ros.learner_setup import (AGENT_DEFAULTS, AGENT_FROM_ALGO, LOOP_DEFAULTS, LOOP_FROM_SEED, LearnerPlan,
                                    LiveDemonstrations, RunKeeper, open_deployment, open_training,
@@ -228,7 +229,8 @@ class DacLearner(Node):
         self.dispatch(self.learner.poll())
         self.say(self.keeper.take_evaluations() + self.keeper.save_if_due())
         if self.learner.finished:
-            self.say([self.keeper.save(), f"done: {self.agent.env_steps} env steps; run directory "
+            early = f" ({early_stop_note(self.plan.loop)})" if self.learner.stopped_early else ""
+            self.say([self.keeper.save(), f"done: {self.agent.env_steps} env steps{early}; run directory "
                                           f"{self.keeper.run.path}"])
             self.publish_status()  # the final numbers reach every subscriber before the node goes
             self.status_pub.wait_for_all_acked(Duration(seconds=FINAL_STATUS_ACK_TIMEOUT_S))

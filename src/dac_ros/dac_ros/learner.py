@@ -28,7 +28,10 @@ simulator that restarted or died) the episode is aborted (a training episode is 
 there, as by a time limit; an evaluation episode is run again with the same seed) and
 the simulator reset; an unanswered reset
 is asked again after ``reply_timeout``; a simulator silent for ``peer_timeout`` raises
-:class:`~dac_ros.liveness.PeerGone`. Lockstep training never waits forever.
+:class:`~dac_ros.liveness.PeerGone`. Lockstep training never waits forever. The waits count
+only time the learner was listening: a long gap between two ticks (a checkpoint written
+in between) is not counted (:func:`~dac_ros.liveness.busy_gap`), since what arrived in it
+is still queued behind the tick.
 
 A second publisher on a simulator's transition topic (a stray node, a second simulator
 started in the same namespace) can send a step that continues the episode exactly and
@@ -50,8 +53,8 @@ from typing import Any
 import numpy as np
 
 from dac_ros.core.config import VARIANTS
-from dac_ros.core.training import LoopConfig, next_eval_step
-from dac_ros.liveness import Awaited, LivenessConfig, PeerGone
+from dac_ros.core.training import LoopConfig, next_eval_step, target_held
+from dac_ros.liveness import Awaited, LivenessConfig, PeerGone, busy_gap
 from dac_ros.settings import documented, non_empty, non_negative, one_of, positive
 from dac_ros.transitions import Rejected, StepCheck, as_vector, check_continues
 
@@ -194,7 +197,7 @@ class EvaluationRounds:
         self.rows.append(row)
         self.new_rows.append(row)
         self.results, self.handed_out = [], 0
-        self.final_done = final
+        self.final_done = final or target_held(self.rows, self.loop)   # the last one: no other evaluation
         self.next_at = next_eval_step(env_steps, self.loop)
         return row
 
@@ -218,6 +221,7 @@ class OnlineLearner:
     def restore_evaluations(self, rows: list[dict[str, Any]]) -> None:
         """On resume: the run's earlier evaluations (for the status)."""
         self.evaluation.rows = [dict(r) for r in rows]
+        self.evaluation.final_done = target_held(self.evaluation.rows, self.cfg.loop)   # it stopped early
 
     # ------------------------------------------------------------------ state
 
@@ -228,7 +232,12 @@ class OnlineLearner:
 
     @property
     def done_training(self) -> bool:
-        return self.steps_taken >= self.cfg.loop.total_steps
+        """The step budget is spent, or the success target held (``loop.stop_at_success``)."""
+        return self.steps_taken >= self.cfg.loop.total_steps or self.stopped_early
+
+    @property
+    def stopped_early(self) -> bool:
+        return target_held(self.evaluation.rows, self.cfg.loop)
 
     @property
     def evaluation_due(self) -> bool:
@@ -419,13 +428,17 @@ class OnlineLearner:
         return RejectedTransition(reason, text)
 
     def tick(self, now: float) -> list[Output]:
-        """Liveness: re-send what went unanswered, abort what cannot go on, notice a gone simulator."""
-        self.now = now
+        """Liveness: re-send what went unanswered, abort what cannot go on, notice a gone simulator.
+        Time the learner spent busy since the last tick (:func:`busy_gap`) is nobody's silence."""
         live = self.cfg.liveness
+        busy = busy_gap(self.now, now, live)
+        self.now = now
         outputs: list[Output] = []
         for sim in self.sims.values():
             if sim.heard_at is None:
                 sim.heard_at = now
+            sim.heard_at += busy
+            sim.awaited.postpone(busy)
             if live.peer_timeout > 0 and now - sim.heard_at > live.peer_timeout and not self.finished:
                 raise PeerGone(f"simulator {sim.name or '/'} sent nothing for {now - sim.heard_at:.0f} s "
                                f"(peer_timeout {live.peer_timeout:g} s): is it running?")

@@ -41,6 +41,11 @@ class Awaited:
     since: float | None = None
     timeouts: int = 0
 
+    def postpone(self, seconds: float) -> None:
+        """Do not count the last ``seconds``: the waiting side was not listening (see :func:`busy_gap`)."""
+        if self.since is not None:
+            self.since += seconds
+
     def overdue(self, now: float, timeout: float) -> float | None:
         """The seconds waited once more than ``timeout`` has passed (the wait then starts over, one more
         timeout counted), else None."""
@@ -52,3 +57,16 @@ class Awaited:
             return None
         self.since, self.timeouts = now, self.timeouts + 1
         return waited
+
+
+def busy_gap(previous_check: float | None, now: float, config: LivenessConfig) -> float:
+    """The time between two liveness checks that the checking node spent busy, not listening (0 if none).
+
+    A node checks its waits many times a second. A longer gap than half the shortest timeout means it
+    was doing something else (writing a checkpoint, paused by the machine): answers that arrived
+    meanwhile are still queued behind the check, so the gap must not count as the peer's silence.
+    """
+    if previous_check is None:
+        return 0.0
+    gap = now - previous_check
+    return gap if gap > min(config.step_timeout, config.reply_timeout) / 2 else 0.0

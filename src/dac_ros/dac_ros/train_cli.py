@@ -34,6 +34,7 @@ class Interrupted(Exception):
 
 def build_parser() -> argparse.ArgumentParser:
     from dac_ros.core.config import VARIANT_HELP, AgentConfig
+    from dac_ros.core.training import LoopConfig
 
     agent = AgentConfig()  # the flags' defaults are the agent's (the paper's settings)
     td3, disc = agent.td3, agent.discriminator
@@ -90,6 +91,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--dense-eval-every", type=int, default=250, help="env steps between early evaluations")
     run.add_argument("--dense-eval-until", type=int, default=5000, help="evaluate densely until this step")
     run.add_argument("--eval-episodes", type=int, default=50, help="episodes per evaluation (no exploration)")
+    loop_help = LoopConfig.__dataclass_fields__
+    run.add_argument("--stop-at-success", type=float, default=LoopConfig.stop_at_success,
+                     help=loop_help["stop_at_success"].metadata["help"])
+    run.add_argument("--stop-patience", type=int, default=LoopConfig.stop_patience,
+                     help=loop_help["stop_patience"].metadata["help"])
     run.add_argument("--run-dir", default=None, help="run directory (default runs/<timestamp>-<task>-<algo>-s<seed>)")
     run.add_argument("--resume", default=None, metavar="RUN_DIR",
                      help="continue the run in RUN_DIR from its latest checkpoint (its settings are kept)")
@@ -116,7 +122,8 @@ def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
                   "seed": args.seed if args.demo_seed is None else args.demo_seed, "subsampling": subsampling},
         "loop": LoopConfig(total_steps=20_000 if args.steps is None else args.steps, eval_every=args.eval_every,
                            dense_eval_every=args.dense_eval_every, dense_eval_until=args.dense_eval_until,
-                           eval_episodes=args.eval_episodes, train_seed=train_seed(args.seed)).__dict__,
+                           eval_episodes=args.eval_episodes, train_seed=train_seed(args.seed),
+                           stop_at_success=args.stop_at_success, stop_patience=args.stop_patience).__dict__,
         "checkpoint_every": args.checkpoint_every,
     }
     if args.algo == "bc":
@@ -179,7 +186,7 @@ def _train(args: argparse.Namespace, state: dict[str, Any]) -> int:
     from dac_ros.core.agent import DACAgent
     from dac_ros.core.bc import BCAgent
     from dac_ros.core.config import AgentConfig, BCConfig
-    from dac_ros.core.training import LoopConfig, TrainingLoop, train_bc
+    from dac_ros.core.training import LoopConfig, TrainingLoop, early_stop_note, target_held, train_bc
     from dac_ros.settings import problems, tuple_fields
 
     torch.set_num_threads(max(1, args.threads))
@@ -260,7 +267,8 @@ def _train(args: argparse.Namespace, state: dict[str, Any]) -> int:
 
     if algo == "bc":
         progress.update(agent.steps)
-        train_bc(agent, eval_env, loop_cfg, on_eval=on_eval, on_progress=on_progress)
+        train_bc(agent, eval_env, loop_cfg, on_eval=on_eval, on_progress=on_progress,
+                 earlier_evaluations=evaluations)
     else:
         env = make_env(settings["task"], env_kwargs)
         progress.update(agent.env_steps)
@@ -279,11 +287,13 @@ def _train(args: argparse.Namespace, state: dict[str, Any]) -> int:
                 next_checkpoint[0] = next_checkpoint_step(agent.env_steps, settings["checkpoint_every"])
 
         TrainingLoop(agent, env, eval_env, loop_cfg, on_episode=on_episode, on_eval=on_eval,
-                     on_progress=on_progress, on_boundary=on_boundary).run()
+                     on_progress=on_progress, on_boundary=on_boundary, earlier_evaluations=evaluations).run()
     progress.close()
     path = run.save(agent)
     run.plot(title)
     final = f"success {last_eval['success_rate']:.2f}, return {last_eval['mean_return']:.2f}" if last_eval else ""
+    if target_held(run.evaluations(), loop_cfg):
+        final += f" ({early_stop_note(loop_cfg)})"
     print(f"dac_train: done; {final}; checkpoint {path}", file=sys.stderr)
     return 0
 

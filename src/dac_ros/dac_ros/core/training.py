@@ -12,7 +12,7 @@ from typing import Any, Callable
 from dac_ros.core.agent import DACAgent
 from dac_ros.core.bc import BCAgent
 from dac_ros.core.evaluation import evaluate
-from dac_ros.settings import documented, non_negative, positive
+from dac_ros.settings import documented, non_negative, positive, unit_interval
 
 Callback = Callable[[dict[str, Any]], None]
 
@@ -28,6 +28,18 @@ class LoopConfig:
     eval_episodes: int = documented(50, "evaluation episodes, no exploration noise (paper: 10)", positive)
     eval_seed: int = documented(1_000_000, "evaluation episode i resets with seed eval_seed + i (same starts each time)")
     train_seed: int = documented(0, "training episode k resets with seed train_seed + k")
+    stop_at_success: float = documented(
+        0.0, "stop before total_steps once stop_patience evaluations in a row reach this success rate "
+             "(0: never stop early)", unit_interval)
+    stop_patience: int = documented(3, "evaluations in a row that must reach stop_at_success (one lucky "
+                                       "evaluation does not stop the run)", positive)
+
+
+def target_held(evaluations: list[dict[str, Any]], cfg: LoopConfig) -> bool:
+    """The last ``cfg.stop_patience`` evaluations all reached ``cfg.stop_at_success`` (never when it is 0)."""
+    recent = evaluations[-cfg.stop_patience:]
+    return (cfg.stop_at_success > 0 and len(recent) == cfg.stop_patience
+            and all(row["success_rate"] >= cfg.stop_at_success for row in recent))
 
 
 def next_eval_step(steps: int, cfg: LoopConfig) -> int:
@@ -37,6 +49,11 @@ def next_eval_step(steps: int, cfg: LoopConfig) -> int:
         if candidate <= cfg.dense_eval_until:
             return candidate
     return (steps // cfg.eval_every + 1) * cfg.eval_every
+
+
+def early_stop_note(cfg: LoopConfig) -> str:
+    """What a run that stopped early says about it."""
+    return f"stopped early: {cfg.stop_patience} evaluations in a row at success >= {cfg.stop_at_success:g}"
 
 
 class TrainingLoop:
@@ -53,11 +70,19 @@ class TrainingLoop:
     def __init__(self, agent: DACAgent, env: Any, eval_env: Any, cfg: LoopConfig,
                  on_episode: Callback | None = None, on_eval: Callback | None = None,
                  on_progress: Callable[[int], None] | None = None,
-                 on_boundary: Callable[[], None] | None = None):
+                 on_boundary: Callable[[], None] | None = None,
+                 earlier_evaluations: list[dict[str, Any]] | None = None):
+        """``earlier_evaluations``: a resumed run's, so that the early stop counts them."""
         self.agent, self.env, self.eval_env, self.cfg = agent, env, eval_env, cfg
         self.on_episode, self.on_eval, self.on_progress = on_episode, on_eval, on_progress
         self.on_boundary = on_boundary
+        self.earlier = list(earlier_evaluations or [])
         self.evaluations: list[dict[str, Any]] = []
+
+    @property
+    def stopped_early(self) -> bool:
+        """The success target held (``stop_at_success``): training is over before ``total_steps``."""
+        return target_held(self.earlier + self.evaluations, self.cfg)
 
     def evaluate(self) -> dict[str, Any]:
         result = evaluate(self.eval_env, lambda o: self.agent.act(o, explore=False), self.cfg.eval_episodes,
@@ -69,12 +94,13 @@ class TrainingLoop:
         return row
 
     def run(self) -> list[dict[str, Any]]:
-        """Train until ``total_steps`` environment steps (counting those of a resumed agent)."""
+        """Train until ``total_steps`` environment steps (counting those of a resumed agent), or until
+        the success target held (``stop_at_success``, checked after every evaluation)."""
         agent, cfg = self.agent, self.cfg
         if agent.env_steps == 0:
             self.evaluate()
         next_eval = next_eval_step(agent.env_steps, cfg)
-        while agent.env_steps < cfg.total_steps:
+        while agent.env_steps < cfg.total_steps and not self.stopped_early:
             obs, info = self.env.reset(seed=cfg.train_seed + agent.episodes)
             total, length, done = 0.0, 0, False
             stats: dict[str, float] = {}
@@ -104,9 +130,12 @@ class TrainingLoop:
 
 
 def train_bc(agent: BCAgent, eval_env: Any, cfg: LoopConfig, on_eval: Callback | None = None,
-             on_progress: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
+             on_progress: Callable[[int], None] | None = None,
+             earlier_evaluations: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
     """Behavioural cloning: ``cfg.total_steps`` gradient steps, evaluated on the same schedule
-    (read as gradient steps); it never interacts with the environment while training."""
+    (read as gradient steps), stopping early as :class:`TrainingLoop` does; it never interacts
+    with the environment while training."""
+    earlier = list(earlier_evaluations or [])
     rows: list[dict[str, Any]] = []
 
     def do_eval(stats: dict[str, float]) -> None:
@@ -118,7 +147,7 @@ def train_bc(agent: BCAgent, eval_env: Any, cfg: LoopConfig, on_eval: Callback |
 
     if agent.steps == 0:
         do_eval({})
-    while agent.steps < cfg.total_steps:
+    while agent.steps < cfg.total_steps and not target_held(earlier + rows, cfg):
         target = min(next_eval_step(agent.steps, cfg), cfg.total_steps)
         stats = agent.update(target - agent.steps)
         if on_progress:
