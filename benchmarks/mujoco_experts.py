@@ -123,37 +123,34 @@ def export(args: argparse.Namespace) -> int:
     import torch
 
     from dac_ros.core.agent import DACAgent
+    from dac_ros.core.episodes import Episode
     from dac_ros.core.evaluation import evaluate, random_policy
+    from dac_ros.demo_files import write_npz_demonstrations
     from dac_ros.tasks import make_env
 
     path = run_dir(args.task, args.seed)
     checkpoint = path / "checkpoints" / "best.pt"
     agent = DACAgent.from_state_dict(torch.load(checkpoint, weights_only=True))
     env = make_env(args.task, {})
-    arrays: dict[str, list[np.ndarray]] = {k: [] for k in ("observations", "actions", "next_observations",
-                                                          "rewards")}
-    terminated, truncated, returns = [], [], []
+    episodes, returns = [], []
     for i in range(args.trajectories):
         obs, _ = env.reset(seed=args.demo_seed + i)
-        rows: dict[str, list] = {k: [] for k in arrays}
+        rows: dict[str, list] = {k: [] for k in ("observations", "actions", "next_observations", "rewards")}
         done, term, trunc = False, False, False
         while not done:
             action = agent.act(obs, explore=False)
             nxt, reward, term, trunc, _ = env.step(action)
-            for k, v in zip(arrays, (obs, action, nxt, reward)):
+            for k, v in zip(rows, (obs, action, nxt, reward)):
                 rows[k].append(v)
             obs, done = nxt, term or trunc
-        for k in arrays:
-            arrays[k].append(np.asarray(rows[k], dtype=np.float32))
-        terminated.append(term)
-        truncated.append(trunc)
+        episodes.append(Episode(*(np.asarray(rows[k], dtype=np.float32) for k in ("observations", "actions",
+                                                                                 "next_observations")),
+                                terminated=bool(term), truncated=bool(trunc),
+                                rewards=np.asarray(rows["rewards"], dtype=np.float32)))
         returns.append(float(np.sum(rows["rewards"])))
         print(f"trajectory {i}: {len(rows['rewards'])} steps, return {returns[-1]:.1f}", flush=True)
-    lengths = np.array([len(r) for r in arrays["rewards"]], dtype=np.int64)
-    args.out.mkdir(parents=True, exist_ok=True)
-    target = args.out / f"{args.task}.npz"
-    np.savez_compressed(target, lengths=lengths, terminated=np.array(terminated), truncated=np.array(truncated),
-                        **{k: np.concatenate(v) for k, v in arrays.items()})
+    lengths = np.array([len(e) for e in episodes], dtype=np.int64)
+    target = write_npz_demonstrations(args.out / f"{args.task}.npz", episodes)
     rand = evaluate(env, random_policy(env.action_space.shape[0], args.demo_seed), 10, args.demo_seed)
     revision = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
                               text=True).stdout.strip()

@@ -92,10 +92,21 @@ def test_tools_on_a_recorded_session(tmp_path, capsys):
     assert "1 episodes" in out and "alice" in out
     target = tmp_path / "out" / "demos.npz"
     assert bag_cli.main(["export", str(tmp_path / "s"), "-o", str(target)]) == 0
-    data = np.load(target)
+    data = np.load(target, allow_pickle=False)
     assert data["observations"].shape == (13, OBS_DIM)
-    assert list(data["episode_lengths"]) == [5, 8] and list(data["episode_starts"]) == [0, 5]
+    assert list(data["lengths"]) == [5, 8] and list(data["terminated"]) == [True, False]
     assert list(data["success"]) == [True, False]
+    # The demonstration-file format: dac_train --demo-source reads it back, the same steps as the bags.
+    from dac_ros.bags import read_demonstrations
+    from dac_ros.demo_files import load_npz_demonstrations
+
+    back = load_npz_demonstrations(target)
+    bags = read_demonstrations([tmp_path / "s"], "KukaReach-v0", only_successful=False)
+    assert [(len(e), e.terminated) for e in back] == [(len(e), e.terminated) for e in bags] == [(5, True), (8, False)]
+    for ours, theirs in zip(back, bags):
+        np.testing.assert_array_equal(ours.observations, theirs.observations)
+        np.testing.assert_array_equal(ours.actions, theirs.actions)
+        np.testing.assert_array_equal(ours.next_observations, theirs.next_observations)
 
 
 def test_tool_errors_name_the_file(tmp_path, capsys):

@@ -125,29 +125,21 @@ def cmd_clean(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
+    from dac_ros.core.episodes import Episode
+    from dac_ros.demo_files import write_npz_demonstrations
+
     episodes = _selected(args)
     if not episodes:
         raise BagError(f"no episode in {', '.join(args.paths)} matches the filters")
-    lengths = np.array([e.length for e in episodes], dtype=np.int64)
-    arrays = {
-        "observations": np.concatenate([e.observations for e in episodes]),
-        "actions": np.concatenate([e.actions for e in episodes]),
-        "next_observations": np.concatenate([e.next_observations for e in episodes]),
-        "rewards": np.concatenate([e.rewards for e in episodes]),
-        "episode_lengths": lengths,
-        "episode_starts": np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64),
-        "terminated": np.array([e.terminated for e in episodes]),
-        "truncated": np.array([e.truncated for e in episodes]),
-        "success": np.array([e.success for e in episodes]),
-        "target": np.array([e.target for e in episodes], dtype=np.int64),
-        "task": np.array([e.task for e in episodes]),
-        "bag": np.array([str(e.bag) for e in episodes]),
-        "episode_id": np.array([e.episode_id for e in episodes], dtype=np.int64),
-    }
-    output = Path(args.output)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(output, **arrays)
-    print(f"wrote {len(episodes)} episodes, {int(lengths.sum())} transitions to {output}")
+    output = write_npz_demonstrations(
+        args.output,
+        [Episode(e.observations, e.actions, e.next_observations, e.terminated, e.truncated, e.rewards)
+         for e in episodes],
+        success=np.array([e.success for e in episodes]),
+        target=np.array([e.target for e in episodes], dtype=np.int64),
+        task=np.array([e.task for e in episodes]), bag=np.array([str(e.bag) for e in episodes]),
+        episode_id=np.array([e.episode_id for e in episodes], dtype=np.int64))
+    print(f"wrote {len(episodes)} episodes, {sum(e.length for e in episodes)} transitions to {output}")
     return 0
 
 

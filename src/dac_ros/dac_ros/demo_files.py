@@ -128,6 +128,29 @@ def load_npz_demonstrations(path: str | Path, count: int | None = None, seed: in
     return episodes
 
 
+def write_npz_demonstrations(path: str | Path, episodes: list[Episode], **extra: np.ndarray) -> Path:
+    """Write ``episodes`` as a demonstration file that :func:`load_npz_demonstrations` reads back
+    (and any other tool with numpy alone): the arrays above, ``rewards`` when every episode has
+    them, and ``extra`` per-trajectory arrays (``(N,)``, e.g. success, a bag's name). Returns the path."""
+    if not episodes:
+        raise ValueError("no episodes to write")
+    extra = {k: np.asarray(v) for k, v in extra.items()}
+    for key, array in extra.items():
+        if key in (*STEP_ARRAYS, *TRAJECTORY_ARRAYS, "truncated", "rewards") or array.shape[:1] != (len(episodes),):
+            raise ValueError(f"extra array {key!r}: a name of its own and one value per episode, got {array.shape}")
+    arrays: dict[str, np.ndarray] = {
+        key: np.concatenate([getattr(e, key) for e in episodes]) for key in STEP_ARRAYS}
+    arrays["lengths"] = np.array([len(e) for e in episodes], dtype=np.int64)
+    arrays["terminated"] = np.array([e.terminated for e in episodes], dtype=bool)
+    arrays["truncated"] = np.array([e.truncated for e in episodes], dtype=bool)
+    if all(e.rewards is not None for e in episodes):
+        arrays["rewards"] = np.concatenate([e.rewards for e in episodes])
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, **arrays, **extra)
+    return path
+
+
 def read_provenance(path: str | Path) -> dict[str, Any]:
     """The ``.json`` provenance next to a demonstration file (``path`` is either), checked to
     hold ``expert_return_mean`` and ``random_return_mean`` (one-line ``ValueError`` otherwise)."""
