@@ -13,6 +13,14 @@ project's agents of that seed (:func:`select_trajectories` and :func:`subsampled
 follow ``dac_ros.demo_files`` and ``dac_ros.core.absorbing``; a test checks they agree):
 every 20th step from a random offset per trajectory.
 
+Kuka tasks (``KukaReach-v0``, ``KukaPushNext-v0``): the project's simulator package alone
+(``src/dac_kuka_sim``, pybullet; no other project code) is imported, the demonstrations come
+from ``--demo-file`` (``benchmarks/bench_peers.py export`` writes them, the same episodes the
+project's learners load), the settings from ``--settings`` (a file in the library's tuned format;
+the library ships none for these tasks, see ``benchmarks/imitation/kuka_*.json``), and every
+evaluation also counts successes; a complete run is tested once more on ``--held-out-episodes``
+layouts (reset seeds 3,000,000 + i, the project's held-out stream).
+
 Tasks: gymnasium 0.29 has no ``-v5`` MuJoCo tasks, so ``Hopper-v5`` runs on ``Hopper-v4`` (and
 so on): same observations, actions and time limit; v5 changed details (Hopper and Walker2d
 no longer pay the healthy reward on the step that ends the episode; Walker2d's two feet have
@@ -59,7 +67,9 @@ DATA = ROOT / "data" / "mujoco"
 ALGOS = ("gail", "airl", "bc")
 TUNED_NAMES = {"Hopper": "hopper", "Walker2d": "walker", "HalfCheetah": "half_cheetah", "Ant": "ant"}
 EVAL_SEED = 1_000_000
+HELD_OUT_SEED = 3_000_000
 N_ENVS = 8
+KUKA_TASKS = ("KukaReach-v0", "KukaPushNext-v0")
 
 
 # ------------------------------------------------------------------ demonstrations (numpy only)
@@ -102,12 +112,18 @@ def subsampled_transitions(arrays: dict[str, np.ndarray], count: int, seed: int,
 
 
 def gym_id(task: str) -> str:
-    """The gymnasium 0.29 task for a benchmark task (``-v5`` -> ``-v4``)."""
+    """The gymnasium 0.29 task for a benchmark task (``-v5`` -> ``-v4``; the Kuka tasks registered
+    by importing the simulator package)."""
+    if task in KUKA_TASKS:
+        sys.path.insert(0, str(ROOT / "src" / "dac_kuka_sim"))
+        import dac_kuka_sim  # noqa: F401  (registers dac_kuka_sim/<task>)
+
+        return f"dac_kuka_sim/{task}"
     return task[:-3] + "-v4" if task.endswith("-v5") else task
 
 
-def run_dir(runs: Path, task: str, algo: str, seed: int) -> Path:
-    return runs / task / f"imitation-{algo}-s{seed}"
+def run_dir(runs: Path, task: str, algo: str, seed: int, tag: str = "") -> Path:
+    return runs / task / f"imitation-{algo}{'-' + tag if tag else ''}-s{seed}"
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
@@ -133,8 +149,12 @@ def _resolve(value: Any) -> Any:
     return value
 
 
-def tuned_settings(algo: str, task: str) -> tuple[Path, dict[str, Any]]:
+def tuned_settings(algo: str, task: str, path: Path | None = None) -> tuple[Path, dict[str, Any]]:
+    """The settings of ``path`` (the library's tuned format), else the library's own for ``task``."""
     import imitation
+
+    if path is not None:
+        return path, _resolve(json.loads(path.read_text()))
 
     name = TUNED_NAMES.get(task.split("-")[0])
     path = Path(imitation.__file__).parent / "scripts" / "config" / "tuned_hps" / f"{algo}_seals_{name}_best_hp_eval.json"
@@ -162,19 +182,26 @@ def _on_signal(signum, frame) -> None:  # noqa: ANN001
     _SIGNAL.append(signal.Signals(signum).name)
 
 
-def evaluate(env: Any, policy: Any, episodes: int) -> dict[str, Any]:
-    returns, lengths = [], []
+def evaluate(env: Any, policy: Any, episodes: int, seed: int = EVAL_SEED) -> dict[str, Any]:
+    """``episodes`` noise-free episodes on reset seeds ``seed + i``; ``success_rate`` where the task
+    reports success (its ``info["success"]`` at the end)."""
+    returns, lengths, successes = [], [], []
     for i in range(episodes):
-        obs, _ = env.reset(seed=EVAL_SEED + i)
-        total, steps, done = 0.0, 0, False
+        obs, _ = env.reset(seed=seed + i)
+        total, steps, done, info = 0.0, 0, False, {}
         while not done:
             action, _ = policy.predict(obs, deterministic=True)
-            obs, reward, terminated, truncated, _ = env.step(action)
+            obs, reward, terminated, truncated, info = env.step(action)
             total, steps, done = total + float(reward), steps + 1, terminated or truncated
         returns.append(total)
         lengths.append(steps)
-    return {"mean_return": float(np.mean(returns)), "std_return": float(np.std(returns)),
-            "mean_length": float(np.mean(lengths)), "returns": returns}
+        if "success" in info:
+            successes.append(bool(info["success"]))
+    row = {"mean_return": float(np.mean(returns)), "std_return": float(np.std(returns)),
+           "mean_length": float(np.mean(lengths)), "returns": returns}
+    if successes:
+        row["success_rate"] = float(np.mean(successes))
+    return row
 
 
 def main() -> int:
@@ -190,6 +217,12 @@ def main() -> int:
     parser.add_argument("--eval-episodes", type=int, default=10)
     parser.add_argument("--checkpoint-every", type=int, default=200_000, help="env steps (BC: gradient steps)")
     parser.add_argument("--data", type=Path, default=DATA, help="folder of <task>.npz")
+    parser.add_argument("--demo-file", type=Path, default=None, help="the demonstrations (default: --data/<task>.npz)")
+    parser.add_argument("--settings", type=Path, default=None,
+                        help="settings in the library's tuned format (default: its tuned ones for the task)")
+    parser.add_argument("--tag", default="", help="names the run directory apart (e.g. the settings compared)")
+    parser.add_argument("--held-out-episodes", type=int, default=100,
+                        help="a complete Kuka run's final test, on reset seeds 3,000,000 + i")
     parser.add_argument("--runs", type=Path, default=RUNS, help="folder of the run directories")
     parser.add_argument("--status", action="store_true", help="list the runs under --runs and exit")
     args = parser.parse_args()
@@ -199,15 +232,16 @@ def main() -> int:
     import torch
 
     torch.set_num_threads(1)
-    path = run_dir(args.runs, args.task, args.algo, args.seed)
+    path = run_dir(args.runs, args.task, args.algo, args.seed, args.tag)
     path.mkdir(parents=True, exist_ok=True)
-    demo_file = args.data / f"{args.task}.npz"
+    demo_file = args.demo_file or args.data / f"{args.task}.npz"
     if not demo_file.exists():
         raise SystemExit(f"run_imitation: no demonstration file {demo_file} "
                          f"(python benchmarks/mujoco_experts.py export --task {args.task})")
     demos = subsampled_transitions(load_arrays(demo_file), args.demos, args.seed, args.subsampling)
     result_file = path / "result.json"
-    settings = {k: v for k, v in vars(args).items() if k not in ("status", "data", "runs", "steps")}
+    settings = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
+                if k not in ("status", "data", "runs", "steps")}
     if result_file.exists():
         result = json.loads(result_file.read_text())
         if result["settings"] != settings:
@@ -224,9 +258,18 @@ def main() -> int:
     signal.signal(signal.SIGTERM, _on_signal)
     trainer = (train_bc if args.algo == "bc" else train_adversarial)
     try:
-        trainer(args, demos, path, result)
+        policy = trainer(args, demos, path, result)
     except Stop:
         print(f"{_SIGNAL[0]}: checkpoint saved in {path}", flush=True)
+        return 0
+    if args.task in KUKA_TASKS and result["complete"] and "held_out" not in result:
+        import gymnasium as gym
+
+        row = evaluate(gym.make(gym_id(args.task)), policy, args.held_out_episodes, HELD_OUT_SEED)
+        result["held_out"] = {"episodes": args.held_out_episodes, "seed": HELD_OUT_SEED,
+                              **{k: v for k, v in row.items() if k != "returns"}}
+        _write_json(path / "result.json", result)
+        print(f"held-out success {row['success_rate']:.2f} on {args.held_out_episodes} layouts", flush=True)
     return 0
 
 
@@ -251,8 +294,9 @@ def _record(args: argparse.Namespace, path: Path, result: dict[str, Any], x: int
     result["complete"] = x >= args.steps
     _write_json(path / "result.json", result)
     rate = (x - done_before) / max(1e-9, time.time() - started)
+    success = f", success {row['success_rate']:.2f}" if "success_rate" in row else ""
     print(f"{args.task} {args.algo} seed {args.seed}: {x:>9d} {result['x_key'].replace('_', ' ')}, return "
-          f"{row['mean_return']:8.1f} ({rate:.0f}/s this session)", flush=True)
+          f"{row['mean_return']:8.1f}{success} ({rate:.0f}/s this session)", flush=True)
 
 
 def train_adversarial(args: argparse.Namespace, demos: dict[str, np.ndarray], path: Path,
@@ -269,7 +313,7 @@ def train_adversarial(args: argparse.Namespace, demos: dict[str, np.ndarray], pa
     from imitation.util.util import make_vec_env
     from stable_baselines3 import PPO
 
-    tuned_path, tuned = tuned_settings(args.algo, args.task)
+    tuned_path, tuned = tuned_settings(args.algo, args.task, args.settings)
     result.setdefault("tuned_settings", str(tuned_path.name))
     rng = np.random.default_rng(args.seed)
     venv = make_vec_env(gym_id(args.task), rng=rng, n_envs=N_ENVS,
@@ -337,6 +381,7 @@ def train_adversarial(args: argparse.Namespace, demos: dict[str, np.ndarray], pa
     except Stop:
         save()
         raise
+    return learner
 
 
 def train_bc(args: argparse.Namespace, demos: dict[str, np.ndarray], path: Path, result: dict[str, Any]) -> None:
@@ -346,7 +391,7 @@ def train_bc(args: argparse.Namespace, demos: dict[str, np.ndarray], path: Path,
     from imitation.data import types
     from imitation.util import logger as imit_logger
 
-    tuned_path, tuned = tuned_settings("bc", args.task)
+    tuned_path, tuned = tuned_settings("bc", args.task, args.settings)
     result.setdefault("tuned_settings", str(tuned_path.name))
     eval_env = gym.make(gym_id(args.task))
     torch.manual_seed(args.seed)
@@ -388,6 +433,7 @@ def train_bc(args: argparse.Namespace, demos: dict[str, np.ndarray], path: Path,
                 done_before)
         if _SIGNAL:
             raise Stop
+    return trainer.policy
 
 
 def status(runs: Path) -> int:

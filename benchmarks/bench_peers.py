@@ -1,0 +1,331 @@
+"""DAC against its peers on Kuka-Reach, same demonstrations: the project's DAC and BC, and the
+``imitation`` library's (1.0.1) GAIL and AIRL with PPO generators.
+
+    bash benchmarks/imitation/setup.sh                 # once: .venv-imitation (the library's own pins)
+    python benchmarks/bench_peers.py --jobs 2          # every run not yet complete, then the report section
+    python benchmarks/bench_peers.py --status          # which runs are complete, which remain
+    python benchmarks/bench_peers.py --report-only     # the report section from the runs so far
+
+Demonstrations: the scripted expert's (action noise 0.1), ``--demos`` episodes, the set a project
+run of that seed loads (``dac_train --seed s``); they are written once per seed to
+``runs/bench_peers/demos/`` as a demonstration file (``dac_ros.demo_files``), which the library's
+runs read, so every method learns from the same steps. No subsampling (the paper's Kuka setting).
+
+Runs, one process each, resumable (the same command continues an interrupted one):
+
+* ``dac``, ``bc``: ``dac_train`` (``--steps`` env steps; BC: ``--bc-steps`` gradient steps),
+  evaluated as ``dac_train`` does (every 1000 env steps, every 250 before 5000, 50 layouts);
+* ``gail``, ``airl``: ``benchmarks/imitation/run_imitation.py`` in ``.venv-imitation``,
+  ``--adversarial-steps`` env steps (8 environments), evaluated every ``--adversarial-eval-every``
+  env steps on the same 50 layouts. The library ships no settings for these tasks; two are
+  compared, on seed 0 only: ``kuka`` (``benchmarks/imitation/kuka_<algo>.json``: PPO with
+  Stable-Baselines3's defaults, 2048-step rounds, 8 discriminator updates a round) and
+  ``seals-hopper`` (the library's own tuned settings for its Hopper task: 8192-step rounds,
+  16 discriminator updates, reward output normalised). The one with the higher mean success
+  over its seed-0 evaluations runs the other seeds. Both are built with
+  ``allow_variable_horizon=True`` (Kuka episodes end when the block is reached), which the
+  library warns biases them: GAIL's reward ``-log(1 - D)`` is positive everywhere, a survival
+  bonus that pays for not finishing, the bias the DAC paper's absorbing states remove.
+
+The figure a user would deploy by: each run's final policy on 100 held-out layouts (reset seeds
+3,000,000 + i, used by no run for anything else).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+from report import markdown_table, write_section  # noqa: E402
+
+TASK = "KukaReach-v0"
+IMITATION_PYTHON = ROOT / ".venv-imitation" / "bin" / "python"
+LIBRARY_TUNED = "imitation/scripts/config/tuned_hps/{algo}_seals_hopper_best_hp_eval.json"
+
+
+def library_tuned(algo: str) -> Path:
+    """The library's own tuned settings for its Hopper task, in ``.venv-imitation``."""
+    found = sorted((ROOT / ".venv-imitation" / "lib").glob(f"python3*/site-packages/{LIBRARY_TUNED.format(algo=algo)}"))
+    if not found:
+        raise SystemExit(f"bench_peers: no {LIBRARY_TUNED.format(algo=algo)} in .venv-imitation")
+    return found[0]
+
+
+SETTINGS = {"kuka": lambda algo: HERE / "imitation" / f"kuka_{algo}.json", "seals-hopper": library_tuned}
+TUNING_SEED = 0
+PLOT = HERE / "plots" / "peers_kukareach.png"
+
+
+# ------------------------------------------------------------------ demonstrations
+def demo_file(work: Path, demos: int, seed: int) -> Path:
+    return work / "demos" / f"{TASK}-scripted-{demos}-s{seed}.npz"
+
+
+def export_demos(work: Path, demos: int, seed: int) -> Path:
+    """The demonstrations ``dac_train --seed seed --demos demos`` loads, as a demonstration file."""
+    from dac_ros.demo_files import write_npz_demonstrations
+    from dac_ros.tasks import load_demonstrations
+
+    path = demo_file(work, demos, seed)
+    if not path.exists():
+        episodes = load_demonstrations(TASK, "scripted", demos, 0.1, seed)
+        write_npz_demonstrations(path, episodes)
+        print(f"wrote {path}: {len(episodes)} episodes, {sum(len(e) for e in episodes)} steps", flush=True)
+    return path
+
+
+# ------------------------------------------------------------------ the runs
+def run_dir(work: Path, method: str, seed: int, tag: str = "") -> Path:
+    if method in ("dac", "bc"):
+        return work / TASK / f"{method}-s{seed}"
+    return work / TASK / f"imitation-{method}{'-' + tag if tag else ''}-s{seed}"
+
+
+def evaluations(path: Path) -> list[dict[str, Any]]:
+    """A run's evaluations so far, each with ``x`` (env steps; BC: gradient steps) and ``success_rate``."""
+    result = path / "result.json"
+    if result.exists():
+        r = json.loads(result.read_text())
+        return [{"x": e[r["x_key"]], **e} for e in r["evaluations"]]
+    from dac_ros.run_dir import Run
+
+    if not (path / "metrics.jsonl").exists():
+        return []
+    return [{"x": e.get("bc_steps", e["env_steps"]), **e} for e in Run(path).evaluations()]
+
+
+def held_out(path: Path) -> dict[str, Any] | None:
+    result = path / "result.json"
+    if result.exists():
+        return json.loads(result.read_text()).get("held_out")
+    out = path / "held_out.json"
+    return json.loads(out.read_text()) if out.exists() else None
+
+
+def budget(args: argparse.Namespace, method: str) -> int:
+    return {"dac": args.steps, "bc": args.bc_steps}.get(method, args.adversarial_steps)
+
+
+def complete(args: argparse.Namespace, method: str, seed: int, tag: str = "") -> bool:
+    path = run_dir(args.work, method, seed, tag)
+    evals = evaluations(path)
+    return bool(evals) and evals[-1]["x"] >= budget(args, method) and held_out(path) is not None
+
+
+def command(args: argparse.Namespace, method: str, seed: int, tag: str) -> list[str]:
+    path = run_dir(args.work, method, seed, tag)
+    demos = str(demo_file(args.work, args.demos, seed))
+    if method in ("dac", "bc"):
+        if (path / "checkpoints" / "latest.pt").exists():
+            train = [sys.executable, "-m", "dac_ros.train_cli", "--resume", str(path), "--no-progress"]
+        else:
+            train = [sys.executable, "-m", "dac_ros.train_cli", "--task", TASK, "--algo", method, "--seed", str(seed),
+                     "--demos", str(args.demos), "--steps", str(budget(args, method)), "--run-dir", str(path),
+                     "--no-progress"]
+        return [sys.executable, str(Path(__file__).resolve()), "--held-out-of", str(path),
+                str(args.held_out_episodes), "--", *train]
+    settings = SETTINGS[tag](method)
+    return [str(IMITATION_PYTHON), str(HERE / "imitation" / "run_imitation.py"), "--task", TASK, "--algo", method,
+            "--seed", str(seed), "--steps", str(args.adversarial_steps), "--demos", str(args.demos),
+            "--subsampling", "1", "--eval-every", str(args.adversarial_eval_every), "--eval-episodes", "50",
+            "--checkpoint-every", str(args.adversarial_eval_every), "--demo-file", demos, "--tag", tag,
+            "--held-out-episodes", str(args.held_out_episodes), "--runs", str(args.work),
+            "--settings", str(settings)]
+
+
+def train_then_test(path: Path, train: list[str], episodes: int) -> int:
+    """Run a project training command, then test its final policy on held-out layouts."""
+    if subprocess.call(train) != 0:
+        return 1
+    from dac_ros.core.agent import DACAgent
+    from dac_ros.core.bc import BCAgent
+    from dac_ros.run_dir import Run, load_checkpoint
+    from dac_ros.selection import score
+    from dac_ros.tasks import HELD_OUT_SEED, make_env
+
+    state = load_checkpoint(Run(path).latest)
+    agent = BCAgent.from_state_dict(state) if state.get("kind") == "bc" else DACAgent.from_state_dict(state)
+    row = {"episodes": episodes, "seed": HELD_OUT_SEED, **score(agent, lambda: make_env(TASK), episodes, HELD_OUT_SEED)}
+    (path / "held_out.json").write_text(json.dumps(row, indent=1) + "\n")
+    print(f"held-out success {row['success_rate']:.2f} on {episodes} layouts", flush=True)
+    return 0
+
+
+def mean_success(path: Path) -> float:
+    evals = evaluations(path)
+    return sum(e["success_rate"] for e in evals) / len(evals) if evals else -1.0
+
+
+def chosen_settings(args: argparse.Namespace, algo: str) -> str | None:
+    """The settings that did better on the tuning seed (None until both runs are complete)."""
+    if not all(complete(args, algo, TUNING_SEED, tag) for tag in SETTINGS):
+        return None
+    return max(SETTINGS, key=lambda tag: mean_success(run_dir(args.work, algo, TUNING_SEED, tag)))
+
+
+def planned(args: argparse.Namespace) -> list[tuple[str, int, str]]:
+    """Every run of the benchmark as (method, seed, settings tag); later seeds of the library's
+    methods appear once the tuning seed has chosen their settings."""
+    runs = [(algo, TUNING_SEED, tag) for algo in ("airl", "gail") for tag in SETTINGS]   # the longest first
+    for algo in ("airl", "gail"):
+        tag = chosen_settings(args, algo)
+        runs += [(algo, s, tag or "?") for s in args.seeds if s != TUNING_SEED]
+    return runs + [(m, s, "") for m in ("dac", "bc") for s in args.seeds]
+
+
+def train_all(args: argparse.Namespace) -> None:
+    running: list[tuple[tuple[str, int, str], subprocess.Popen, float]] = []
+    started: set[tuple[str, int, str]] = set()
+    while True:
+        todo = [r for r in planned(args) if r[2] != "?" and r not in started and not complete(args, *r)]
+        waiting = [r for r in planned(args) if r[2] == "?"]
+        if not todo and not running and not waiting:
+            return
+        while todo and len(running) < args.jobs:
+            run = todo.pop(0)
+            method, seed, tag = run
+            path = run_dir(args.work, method, seed, tag)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            log = open(path.parent / f"{path.name}.log", "a")
+            proc = subprocess.Popen(command(args, method, seed, tag), stdout=log, stderr=subprocess.STDOUT,
+                                    env={**os.environ, "OMP_NUM_THREADS": "1", "TQDM_DISABLE": "1"})
+            running.append((run, proc, time.monotonic()))
+            started.add(run)
+            print(f"  started {path.name}", flush=True)
+        if not running:
+            raise SystemExit(f"bench_peers: {len(waiting)} runs wait on tuning runs that did not complete")
+        time.sleep(5)
+        for item in list(running):
+            run, proc, t0 = item
+            if proc.poll() is None:
+                continue
+            running.remove(item)
+            state = "done" if proc.returncode == 0 else f"FAILED ({proc.returncode}), see its .log"
+            print(f"  {run_dir(args.work, *run).name}: {state} in {(time.monotonic() - t0) / 60:.1f} min", flush=True)
+
+
+# ------------------------------------------------------------------ the report
+def first_reaching(evals: list[dict[str, Any]], threshold: float) -> int | None:
+    return next((int(e["x"]) for e in evals if e["success_rate"] >= threshold), None)
+
+
+def summary(args: argparse.Namespace, method: str, seed: int, tag: str) -> dict[str, Any] | None:
+    path = run_dir(args.work, method, seed, tag)
+    evals = evaluations(path)
+    if not evals:
+        return None
+    test = held_out(path)
+    return {"seed": seed, "reach_90": first_reaching(evals, 0.9), "best": max(e["success_rate"] for e in evals),
+            "final": evals[-1]["success_rate"], "last_x": int(evals[-1]["x"]),
+            "held_out": None if test is None else test["success_rate"],
+            "curve": ([e["x"] for e in evals], [e["success_rate"] for e in evals])}
+
+
+def report(args: argparse.Namespace) -> None:
+    from dac_ros.plotting import plot_seed_curves
+
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for method, seed, tag in planned(args):
+        s = summary(args, method, seed, tag) if tag != "?" else None
+        if s is not None:
+            label = method if not tag else f"{method} ({tag} settings)"
+            groups.setdefault(label, []).append({**s, "complete": complete(args, method, seed, tag)})
+    if not groups:
+        raise SystemExit("bench_peers: no runs yet")
+    fmt = lambda xs: ", ".join("-" if x is None else (f"{x:.2f}" if isinstance(x, float) else f"{x:,}") for x in xs)  # noqa: E731
+    rows, curves, medians = [], {}, {}
+    for label, runs in groups.items():
+        runs.sort(key=lambda r: r["seed"])
+        unit = "gradient steps" if label == "bc" else "env steps"
+        reached = [r["reach_90"] for r in runs]
+        rows.append([label, fmt([r["seed"] for r in runs]), f"{fmt(reached).replace('-', 'never')} ({unit})",
+                     fmt([r["best"] for r in runs]), fmt([r["final"] for r in runs]), fmt([r["held_out"] for r in runs]),
+                     fmt([r["last_x"] for r in runs]) + ("" if all(r["complete"] for r in runs) else " (not finished)")])
+        if label != "bc":
+            curves[label] = [r["curve"] for r in runs]
+        if all(x is not None for x in reached):
+            medians[label] = sorted(reached)[len(reached) // 2]
+    PLOT.parent.mkdir(exist_ok=True)
+    plot_seed_curves(curves, PLOT, f"{TASK} from {args.demos} scripted demonstrations", "evaluation success rate",
+                     hline=0.9)
+    ratios = []
+    dac = medians.get("dac")
+    for label, median in medians.items():
+        if label.startswith(("gail", "airl")) and dac:
+            ratios.append(f"{label}: {median / dac:.0f}x DAC's env steps to 90 % (median over seeds)")
+    seeds = " ".join(map(str, args.seeds))
+    body = (
+        f"Command: `python benchmarks/bench_peers.py --seeds {seeds} --demos {args.demos} --steps {args.steps} "
+        f"--adversarial-steps {args.adversarial_steps} --jobs {args.jobs}` (one process per run, resumable; "
+        f"the library's runs in `.venv-imitation`, made by `bash benchmarks/imitation/setup.sh`). "
+        f"{args.demos} scripted demonstrations (noise 0.1) per seed, the same file for every method; "
+        f"evaluations on 50 noise-free layouts (reset seeds 1,000,000 + i), the final policy then on "
+        f"{args.held_out_episodes} held-out ones (3,000,000 + i). Settings of the library's methods: "
+        f"`kuka` (benchmarks/imitation/kuka_<algo>.json) and `seals-hopper` (the library's tuned "
+        f"`{LIBRARY_TUNED}`) compared on seed {TUNING_SEED}; the one with the higher mean success over its "
+        f"evaluations ran the other seeds. Both are built with `allow_variable_horizon=True`, which "
+        f"biases them: without absorbing states GAIL's reward is a survival bonus.\n\n"
+        + markdown_table(["method", "seeds", "steps to 90 %", "best", "final", "held-out (final policy)",
+                          "steps run"], rows)
+        + ("\n\n" + "; ".join(ratios) + "." if ratios else "")
+        + f"\n\n![success curves](plots/{PLOT.name})\n")
+    headline = "; ".join(f"{label}: 90 % at {fmt([r['reach_90'] for r in runs]).replace('-', 'never')}, "
+                         f"held-out {fmt([r['held_out'] for r in runs])}" for label, runs in groups.items())
+    write_section("peers", "Kuka-Reach: DAC against BC, GAIL and AIRL on the same demonstrations", body,
+                  {"groups": groups, "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}},
+                  headline=headline)
+    print(body)
+
+
+def status(args: argparse.Namespace) -> None:
+    for method, seed, tag in planned(args):
+        if tag == "?":
+            print(f"{method} seed {seed}: waits on the tuning runs (seed {TUNING_SEED})")
+            continue
+        path = run_dir(args.work, method, seed, tag)
+        evals = evaluations(path)
+        state = "complete" if complete(args, method, seed, tag) else ("partial" if evals else "not started")
+        last = f", at {evals[-1]['x']:,} of {budget(args, method):,}, success {evals[-1]['success_rate']:.2f}" if evals else ""
+        print(f"{path.name:<34} {state}{last}")
+
+
+def main() -> int:
+    if "--held-out-of" in sys.argv:   # a project run's process: train, then test its final policy
+        i = sys.argv.index("--held-out-of")
+        return train_then_test(Path(sys.argv[i + 1]), sys.argv[sys.argv.index("--") + 1:], int(sys.argv[i + 2]))
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--demos", type=int, default=20)
+    parser.add_argument("--steps", type=int, default=10_000, help="DAC's env steps")
+    parser.add_argument("--bc-steps", type=int, default=5_000, help="BC's gradient steps")
+    parser.add_argument("--adversarial-steps", type=int, default=300_000, help="GAIL's and AIRL's env steps")
+    parser.add_argument("--adversarial-eval-every", type=int, default=10_000)
+    parser.add_argument("--held-out-episodes", type=int, default=100)
+    parser.add_argument("--jobs", type=int, default=2, help="runs at a time (one core each)")
+    parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench_peers")
+    parser.add_argument("--status", action="store_true")
+    parser.add_argument("--report-only", action="store_true")
+    args = parser.parse_args()
+    if args.status:
+        status(args)
+        return 0
+    if not args.report_only:
+        if not IMITATION_PYTHON.exists():
+            raise SystemExit(f"bench_peers: no {IMITATION_PYTHON}; run bash benchmarks/imitation/setup.sh first")
+        for seed in args.seeds:
+            export_demos(args.work, args.demos, seed)
+        train_all(args)
+    report(args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
