@@ -97,7 +97,12 @@ def test_recorder_parameters_are_read_only_and_undecodable_bytes_on_its_topics_d
                             ("/transition", Transition), ("/episode_summary", EpisodeSummary)):
         pub = ros_client.node.create_publisher(msg_type, topic, reliable)
         assert ros_client.spin_until(lambda: pub.get_subscription_count() > 0, timeout=60), topic
-        for _ in range(3):
+
+        def refused() -> bool:
+            # Published until heard: the publisher can match the recorder's reader before the reader has
+            # matched it, and what is published in between never arrives.
             pub.publish(bare_cdr_header)
-        wait_for(lambda: f"on {topic} that does not decode" in recorder.log(), 60, [recorder], topic)
+            return f"on {topic} that does not decode" in recorder.log()
+
+        wait_for(refused, 60, [recorder], topic)
     assert recorder.alive() and ros_client.wait_for_service(client, 30)
