@@ -174,8 +174,9 @@ def chosen_settings(args: argparse.Namespace, algo: str) -> str | None:
 def planned(args: argparse.Namespace) -> list[tuple[str, int, str]]:
     """Every run of the benchmark as (method, seed, settings tag); later seeds of the library's
     methods appear once the tuning seed has chosen their settings."""
-    runs = [(algo, TUNING_SEED, tag) for algo in ("airl", "gail") for tag in SETTINGS]   # the longest first
-    for algo in ("airl", "gail"):
+    runs = []
+    for algo in ("airl", "gail"):   # the longest first
+        runs += [(algo, TUNING_SEED, tag) for tag in SETTINGS]
         tag = chosen_settings(args, algo)
         runs += [(algo, s, tag or "?") for s in args.seeds if s != TUNING_SEED]
     return runs + [(m, s, "") for m in ("dac", "bc") for s in args.seeds]

@@ -113,3 +113,47 @@ def test_hand_written_discriminator_step_gradients_equal_autograd():
             torch.testing.assert_close(out[3], logits[:n].mean().detach())
             for p, e in zip(d.parameters(), expected):
                 torch.testing.assert_close(p.grad, e)
+
+
+def test_lean_adam_steps_exactly_as_torch_adam_and_its_state_round_trips():
+    from dac_ros.core.networks import LeanAdam
+
+    def net():
+        torch.manual_seed(0)
+        return torch.nn.Sequential(torch.nn.Linear(5, 16), torch.nn.ReLU(), torch.nn.Linear(16, 2))
+
+    ours, theirs = net(), net()
+    lean = LeanAdam(list(ours.parameters()), lr=1e-2, fused=True)
+    plain = torch.optim.Adam(list(theirs.parameters()), lr=1e-2, fused=True)
+    x = torch.randn(32, 5, generator=torch.Generator().manual_seed(1))
+
+    def step(model, optimizer, k):
+        optimizer.zero_grad(set_to_none=True)
+        (model(x * k) ** 2).mean().backward()
+        optimizer.step()
+
+    for k in range(1, 6):
+        step(ours, lean, k)
+        step(theirs, plain, k)
+    for a, b in zip(ours.parameters(), theirs.parameters()):
+        assert torch.equal(a, b)
+    import copy as copying
+
+    saved = copying.deepcopy(plain.state_dict())   # torch's state_dict shares the live state tensors
+    assert all(torch.equal(lean.state_dict()["state"][i]["exp_avg_sq"], saved["state"][i]["exp_avg_sq"])
+               and int(lean.state_dict()["state"][i]["step"]) == 5 for i in saved["state"])
+    # A checkpoint loaded into it: it goes on from the loaded state, not from the one it collected before.
+    copy = net()
+    copy.load_state_dict(theirs.state_dict())
+    resumed = LeanAdam(list(copy.parameters()), lr=1e-2, fused=True)
+    step(copy, resumed, 1)                 # creates (and collects) a fresh state ...
+    copy.load_state_dict(theirs.state_dict())
+    resumed.load_state_dict(saved)         # ... replaced by the checkpoint's
+    for k in (6, 7):
+        step(copy, resumed, k)
+        step(theirs, plain, k)
+    for a, b in zip(copy.parameters(), theirs.parameters()):
+        assert torch.equal(a, b)
+    assert all(p.grad is None for p in ours.parameters()) is False
+    lean.zero_grad()
+    assert all(p.grad is None for p in ours.parameters())

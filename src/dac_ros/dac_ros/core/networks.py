@@ -12,14 +12,60 @@ from typing import Sequence
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torch.optim.adam import adam as adam_update
+
+
+class LeanAdam(torch.optim.Adam):
+    """torch's Adam, stepped through its functional form (``torch.optim.adam.adam``) once its state
+    exists: the same arithmetic on the same state tensors (``state_dict`` and ``load_state_dict`` are
+    torch's), without ``Optimizer.step``'s per-call bookkeeping (hooks, profiler records, collecting
+    the parameters and their state anew). On networks of this size that bookkeeping cost more than
+    the fused update itself (``benchmarks/bench_update_speed.py``)."""
+
+    def __init__(self, params: Sequence[torch.nn.Parameter], **kwargs):
+        super().__init__(params, **kwargs)
+        if len(self.param_groups) != 1 or self.param_groups[0]["amsgrad"]:
+            raise ValueError("LeanAdam takes one parameter group, without amsgrad")
+        self._lean: tuple[list[torch.Tensor], ...] | None = None   # params, exp_avgs, exp_avg_sqs, steps
+
+    def step(self, closure=None):  # noqa: ANN001, ANN201 - torch's signature
+        params = self.param_groups[0]["params"]
+        grads = [p.grad for p in params]
+        if closure is not None or self._lean is None or any(g is None for g in grads):
+            loss = super().step(closure)            # creates the state; torch's own path for anything unusual
+            if all(p in self.state for p in params):
+                state = [self.state[p] for p in params]
+                self._lean = (params, [s["exp_avg"] for s in state], [s["exp_avg_sq"] for s in state],
+                              [s["step"] for s in state])
+            return loss
+        group = self.param_groups[0]
+        _, exp_avgs, exp_avg_sqs, steps = self._lean
+        beta1, beta2 = group["betas"]
+        adam_update(params, grads, exp_avgs, exp_avg_sqs, [], steps, foreach=group["foreach"], fused=group["fused"],
+                    capturable=False, differentiable=False, decoupled_weight_decay=group["decoupled_weight_decay"],
+                    amsgrad=False, beta1=beta1, beta2=beta2, lr=group["lr"], weight_decay=group["weight_decay"],
+                    eps=group["eps"], maximize=group["maximize"])
+        return None
+
+    def zero_grad(self, set_to_none: bool = True) -> None:
+        if not set_to_none:
+            super().zero_grad(set_to_none=False)
+            return
+        for p in self.param_groups[0]["params"]:
+            p.grad = None
+
+    def load_state_dict(self, state_dict) -> None:  # noqa: ANN001 - torch's signature
+        super().load_state_dict(state_dict)
+        self._lean = None                            # new state tensors: collected again at the next step
 
 
 def adam(params: Sequence[torch.nn.Parameter], lr: float) -> torch.optim.Adam:
-    """Adam over ``params``, with the fused kernel where this build has one (else the ``foreach`` one)."""
+    """Adam over ``params`` (:class:`LeanAdam`), with the fused kernel where this build has one (else the
+    ``foreach`` one)."""
     try:
-        return torch.optim.Adam(params, lr=lr, fused=True)
+        return LeanAdam(params, lr=lr, fused=True)
     except (RuntimeError, TypeError):  # a build without the fused CPU kernel
-        return torch.optim.Adam(params, lr=lr, foreach=True)
+        return LeanAdam(params, lr=lr, foreach=True)
 
 
 def _uniform_(tensor: torch.Tensor, fan_in: int, generator: torch.Generator) -> None:
