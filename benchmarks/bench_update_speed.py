@@ -5,8 +5,9 @@ TD3 step (twin critics, the delayed actor every second step, target updates), wi
 reward of the TD3 batch recomputed by the discriminator. SB3's ``TD3.train()`` does the
 TD3 step alone. Same 400-300 networks, batch 100, policy delay 2, one CPU thread,
 Kuka-Reach dimensions (42-dim observation, 3-dim action); buffers pre-filled with random
-transitions. The full update runs twice, with the MLP discriminator's hand-written
-(closed-form) gradient step and with autograd's, on the same networks and batches.
+transitions. The full update runs three times on the same networks and batches: as the
+agent runs it, with autograd's discriminator step instead of the MLP discriminator's
+hand-written (closed-form) one, and with torch's ``Optimizer.step`` instead of LeanAdam's.
 The contestants are timed in turns (the order rotating each round), ``--repeats`` times,
 and medians reported, of wall-clock time and of the thread's CPU time (on a shared
 machine the latter leaves out the time other processes hold the core); the closed-form
@@ -41,12 +42,27 @@ from dac_ros.core import AgentConfig, DACAgent, Episode, TD3Config, variant  # n
 OBS_DIM, ACT_DIM = 42, 3
 DAC = "DAC full update (ours)"
 AUTOGRAD = "DAC full update, autograd discriminator step"
+TORCH_STEP = "DAC full update, torch's Optimizer.step"
 
 
 def random_episode(rng: np.random.Generator, steps: int) -> Episode:
     obs = rng.normal(size=(steps + 1, OBS_DIM)).astype(np.float32)
     return Episode(obs[:-1], rng.uniform(-1, 1, (steps, ACT_DIM)), obs[1:], terminated=bool(rng.random() < 0.5),
                    truncated=False, rewards=rng.normal(size=steps))
+
+
+def with_torch_optimizers(agent: DACAgent) -> DACAgent:
+    """``agent`` with each LeanAdam replaced by torch's own Adam (same settings and state)."""
+    owners = [(agent.td3, "actor_optimizer"), (agent.td3, "critic_optimizer")]
+    if agent.reward_model is not None and agent.reward_model.optimizer is not None:
+        owners.append((agent.reward_model, "optimizer"))
+    for owner, attr in owners:
+        lean = getattr(owner, attr)
+        group = lean.param_groups[0]
+        plain = torch.optim.Adam(group["params"], lr=group["lr"], fused=group["fused"], foreach=group["foreach"])
+        plain.load_state_dict(lean.state_dict())
+        setattr(owner, attr, plain)
+    return agent
 
 
 def our_agent(name: str, rng: np.random.Generator, fill: int, closed_form: bool = True) -> DACAgent:
@@ -116,6 +132,7 @@ def main() -> None:
     contestants = {
         DAC: our_agent("dac", np.random.default_rng(1), args.fill),
         AUTOGRAD: our_agent("dac", np.random.default_rng(1), args.fill, closed_form=False),  # same data
+        TORCH_STEP: with_torch_optimizers(our_agent("dac", np.random.default_rng(1), args.fill)),  # same data
         "TD3 update alone (ours)": our_agent("td3", rng, args.fill),
         "SB3 TD3.train()": sb3_model(rng, args.fill),
     }
@@ -185,13 +202,23 @@ def main() -> None:
              f"full update is **{gain - 1:+.0%}** faster with them (median over rounds of the ratio of CPU-time "
              f"rates in the same round, {gain:.3f}x, range {min(by_cpu):.3f}-{max(by_cpu):.3f}x; of wall-clock "
              f"rates {statistics.median(by_wall):.3f}x).")
+    # The optimisers stepped through torch's functional Adam (LeanAdam) against Optimizer.step, same state.
+    lean_cpu = [a / b for a, b in zip(cpu_rates[dac], cpu_rates[TORCH_STEP])]
+    lean_wall = [a / b for a, b in zip(rates[dac], rates[TORCH_STEP])]
+    lean_gain = statistics.median(lean_cpu)
+    body += (f"\n\nThe optimisers stepped through torch's functional Adam (`dac_ros.core.networks.LeanAdam`, the "
+             f"same arithmetic on the same state) against `torch.optim.Adam.step` (its hooks, profiler records and "
+             f"state collection on every call): the full update is **{lean_gain - 1:+.0%}** faster (median over "
+             f"rounds of the CPU-time rates' ratio, {lean_gain:.3f}x, range {min(lean_cpu):.3f}-{max(lean_cpu):.3f}x; "
+             f"of wall-clock rates {statistics.median(lean_wall):.3f}x).")
     headline = (f"full DAC update {medians[dac] / sb3:.2f}x SB3 TD3 train() (goal 1.0x); our TD3 update alone "
                 f"{medians[td3] / sb3:.2f}x; the closed-form discriminator step makes the full update {gain - 1:+.0%} "
-                "faster than autograd's")
+                f"faster than autograd's, LeanAdam {lean_gain - 1:+.0%} faster than Optimizer.step")
     write_section("update_speed", "Update speed: full DAC update vs SB3 TD3 train()", body,
                   {"updates": args.updates, "repeats": args.repeats, "rates": rates, "medians": medians,
                    "cpu_rates": cpu_rates, "cpu_medians": cpu_medians, "closed_form_gain_cpu": by_cpu,
-                   "closed_form_gain_wall": by_wall, "flops_per_update": flops, "gemm_gflops": gemm},
+                   "closed_form_gain_wall": by_wall, "lean_adam_gain_cpu": lean_cpu, "lean_adam_gain_wall": lean_wall,
+                   "flops_per_update": flops, "gemm_gflops": gemm},
                   headline=headline)
     print(body)
 
