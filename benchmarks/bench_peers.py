@@ -234,14 +234,17 @@ def report(args: argparse.Namespace) -> None:
     from dac_ros.plotting import plot_seed_curves
 
     groups: dict[str, list[dict[str, Any]]] = {}
+    missing = []
     for method, seed, tag in planned(args):
         s = summary(args, method, seed, tag) if tag != "?" else None
+        if s is None:
+            missing.append(f"{method}{' (' + tag + ' settings)' if tag not in ('', '?') else ''} seed {seed}")
         if s is not None:
             label = method if not tag else f"{method} ({tag} settings)"
             groups.setdefault(label, []).append({**s, "complete": complete(args, method, seed, tag)})
     if not groups:
         raise SystemExit("bench_peers: no runs yet")
-    fmt = lambda xs: ", ".join("-" if x is None else (f"{x:.2f}" if isinstance(x, float) else f"{x:,}") for x in xs)  # noqa: E731
+    fmt = lambda xs: ", ".join("-" if x is None else (f"{x:.2f}" if isinstance(x, float) else str(x)) for x in xs)  # noqa: E731
     rows, curves, medians = [], {}, {}
     for label, runs in groups.items():
         runs.sort(key=lambda r: r["seed"])
@@ -261,7 +264,8 @@ def report(args: argparse.Namespace) -> None:
     dac = medians.get("dac")
     for label, median in medians.items():
         if label.startswith(("gail", "airl")) and dac:
-            ratios.append(f"{label}: {median / dac:.0f}x DAC's env steps to 90 % (median over seeds)")
+            ratios.append(f"{label}: {median / dac:.2f}x DAC's env steps to 90 % (medians over seeds, "
+                          f"{median} against {dac})")
     seeds = " ".join(map(str, args.seeds))
     body = (
         f"Command: `python benchmarks/bench_peers.py --seeds {seeds} --demos {args.demos} --steps {args.steps} "
@@ -277,6 +281,7 @@ def report(args: argparse.Namespace) -> None:
         + markdown_table(["method", "seeds", "steps to 90 %", "best", "final", "held-out (final policy)",
                           "steps run"], rows)
         + ("\n\n" + "; ".join(ratios) + "." if ratios else "")
+        + ("\n\nNot run yet: " + ", ".join(missing) + "." if missing else "")
         + f"\n\n![success curves](plots/{PLOT.name})\n")
     headline = "; ".join(f"{label}: 90 % at {fmt([r['reach_90'] for r in runs]).replace('-', 'never')}, "
                          f"held-out {fmt([r['held_out'] for r in runs])}" for label, runs in groups.items())
