@@ -193,24 +193,26 @@ def main() -> None:
               f"300x100 @ 100x100 product alone its products would take {extra_flops / disc_gemm / 1e6:.2f} ms of its "
               f"{extra_seconds * 1e3:.2f} ms per update, and the rest goes to the work between them (element-wise "
               "operations, its optimiser step, sampling).")
-    # The closed-form discriminator step: the two full updates' ratio, round by round (same load).
-    by_cpu = [a / b for a, b in zip(cpu_rates[dac], cpu_rates[AUTOGRAD])]
-    by_wall = [a / b for a, b in zip(rates[dac], rates[AUTOGRAD])]
-    gain = statistics.median(by_cpu)
-    body += (f"\n\nThe discriminator step's gradients written out by hand (`MLPDiscriminator.loss_gradients_`) "
-             f"against autograd's (double backpropagation through the penalty), same networks and batches: the "
-             f"full update is **{gain - 1:+.0%}** faster with them (median over rounds of the ratio of CPU-time "
-             f"rates in the same round, {gain:.3f}x, range {min(by_cpu):.3f}-{max(by_cpu):.3f}x; of wall-clock "
-             f"rates {statistics.median(by_wall):.3f}x).")
-    # The optimisers stepped through torch's functional Adam (LeanAdam) against Optimizer.step, same state.
-    lean_cpu = [a / b for a, b in zip(cpu_rates[dac], cpu_rates[TORCH_STEP])]
-    lean_wall = [a / b for a, b in zip(rates[dac], rates[TORCH_STEP])]
-    lean_gain = statistics.median(lean_cpu)
-    body += (f"\n\nThe optimisers stepped through torch's functional Adam (`dac_ros.core.networks.LeanAdam`, the "
-             f"same arithmetic on the same state) against `torch.optim.Adam.step` (its hooks, profiler records and "
-             f"state collection on every call): the full update is **{lean_gain - 1:+.0%}** faster (median over "
-             f"rounds of the CPU-time rates' ratio, {lean_gain:.3f}x, range {min(lean_cpu):.3f}-{max(lean_cpu):.3f}x; "
-             f"of wall-clock rates {statistics.median(lean_wall):.3f}x).")
+    def gain_over(other: str, what: str) -> tuple[float, list[float], list[float], str]:
+        """The full update against ``other``, round by round (same load): the median ratio of CPU-time
+        rates, the ratios of CPU-time and of wall-clock rates, and a sentence saying so."""
+        by_cpu = [a / b for a, b in zip(cpu_rates[dac], cpu_rates[other])]
+        by_wall = [a / b for a, b in zip(rates[dac], rates[other])]
+        gain = statistics.median(by_cpu)
+        return gain, by_cpu, by_wall, (
+            f"\n\n{what}: the full update is **{gain - 1:+.0%}** faster (median over rounds of the ratio of "
+            f"CPU-time rates in the same round, {gain:.3f}x, range {min(by_cpu):.3f}-{max(by_cpu):.3f}x; of "
+            f"wall-clock rates {statistics.median(by_wall):.3f}x).")
+
+    gain, by_cpu, by_wall, text = gain_over(
+        AUTOGRAD, "The discriminator step's gradients written out by hand (`MLPDiscriminator.loss_gradients_`) "
+                  "against autograd's (double backpropagation through the penalty), same networks and batches")
+    body += text
+    lean_gain, lean_cpu, lean_wall, text = gain_over(
+        TORCH_STEP, "The optimisers stepped through torch's functional Adam (`dac_ros.core.networks.LeanAdam`, "
+                    "the same arithmetic on the same state) against `torch.optim.Adam.step` (its hooks, profiler "
+                    "records and state collection on every call)")
+    body += text
     headline = (f"full DAC update {medians[dac] / sb3:.2f}x SB3 TD3 train() (goal 1.0x); our TD3 update alone "
                 f"{medians[td3] / sb3:.2f}x; the closed-form discriminator step makes the full update {gain - 1:+.0%} "
                 f"faster than autograd's, LeanAdam {lean_gain - 1:+.0%} faster than Optimizer.step")

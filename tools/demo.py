@@ -268,9 +268,10 @@ def main() -> int:
     from dac_ros.core.training import early_stop_note, target_held
     from dac_ros.run_dir import Run
 
-    evals = Run(run_dir).evaluations()
+    run = Run(run_dir)
+    evals = run.evaluations()
     last, best = evals[-1], max(evals, key=lambda r: r["success_rate"])
-    loop = LoopConfig(stop_at_success=args.stop_at_success, stop_patience=args.stop_patience)
+    loop = LoopConfig(**run.settings()["loop"])     # what the learner ran with
     stopped = early_stop_note(loop) if target_held(evals, loop) else ""
     total = time.monotonic() - start
     report = "\n".join([

@@ -133,8 +133,7 @@ def cmd_export(args: argparse.Namespace) -> int:
         raise BagError(f"no episode in {', '.join(args.paths)} matches the filters")
     output = write_npz_demonstrations(
         args.output,
-        [Episode(e.observations, e.actions, e.next_observations, e.terminated, e.truncated, e.rewards)
-         for e in episodes],
+        [Episode.from_dict(e.as_dict()) for e in episodes],
         success=np.array([e.success for e in episodes]),
         target=np.array([e.target for e in episodes], dtype=np.int64),
         task=np.array([e.task for e in episodes]), bag=np.array([str(e.bag) for e in episodes]),

@@ -267,8 +267,8 @@ def _train(args: argparse.Namespace, state: dict[str, Any]) -> int:
 
     if algo == "bc":
         progress.update(agent.steps)
-        train_bc(agent, eval_env, loop_cfg, on_eval=on_eval, on_progress=on_progress,
-                 earlier_evaluations=evaluations)
+        new_rows = train_bc(agent, eval_env, loop_cfg, on_eval=on_eval, on_progress=on_progress,
+                            earlier_evaluations=evaluations)
     else:
         env = make_env(settings["task"], env_kwargs)
         progress.update(agent.env_steps)
@@ -286,13 +286,14 @@ def _train(args: argparse.Namespace, state: dict[str, Any]) -> int:
                 run.plot(title)
                 next_checkpoint[0] = next_checkpoint_step(agent.env_steps, settings["checkpoint_every"])
 
-        TrainingLoop(agent, env, eval_env, loop_cfg, on_episode=on_episode, on_eval=on_eval,
-                     on_progress=on_progress, on_boundary=on_boundary, earlier_evaluations=evaluations).run()
+        new_rows = TrainingLoop(agent, env, eval_env, loop_cfg, on_episode=on_episode, on_eval=on_eval,
+                                on_progress=on_progress, on_boundary=on_boundary,
+                                earlier_evaluations=evaluations).run()
     progress.close()
     path = run.save(agent)
     run.plot(title)
     final = f"success {last_eval['success_rate']:.2f}, return {last_eval['mean_return']:.2f}" if last_eval else ""
-    if target_held(run.evaluations(), loop_cfg):
+    if target_held(evaluations + new_rows, loop_cfg):
         final += f" ({early_stop_note(loop_cfg)})"
     print(f"dac_train: done; {final}; checkpoint {path}", file=sys.stderr)
     return 0

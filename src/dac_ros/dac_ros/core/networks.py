@@ -26,7 +26,7 @@ class LeanAdam(torch.optim.Adam):
         super().__init__(params, **kwargs)
         if len(self.param_groups) != 1 or self.param_groups[0]["amsgrad"]:
             raise ValueError("LeanAdam takes one parameter group, without amsgrad")
-        self._lean: tuple[list[torch.Tensor], ...] | None = None   # params, exp_avgs, exp_avg_sqs, steps
+        self._lean: tuple[list[torch.Tensor], ...] | None = None   # exp_avgs, exp_avg_sqs, steps
 
     def step(self, closure=None):  # noqa: ANN001, ANN201 - torch's signature
         params = self.param_groups[0]["params"]
@@ -35,11 +35,11 @@ class LeanAdam(torch.optim.Adam):
             loss = super().step(closure)            # creates the state; torch's own path for anything unusual
             if all(p in self.state for p in params):
                 state = [self.state[p] for p in params]
-                self._lean = (params, [s["exp_avg"] for s in state], [s["exp_avg_sq"] for s in state],
+                self._lean = ([s["exp_avg"] for s in state], [s["exp_avg_sq"] for s in state],
                               [s["step"] for s in state])
             return loss
         group = self.param_groups[0]
-        _, exp_avgs, exp_avg_sqs, steps = self._lean
+        exp_avgs, exp_avg_sqs, steps = self._lean
         beta1, beta2 = group["betas"]
         adam_update(params, grads, exp_avgs, exp_avg_sqs, [], steps, foreach=group["foreach"], fused=group["fused"],
                     capturable=False, differentiable=False, decoupled_weight_decay=group["decoupled_weight_decay"],
