@@ -41,3 +41,14 @@ def test_the_absorbing_weight_scales_only_the_absorbing_rows_and_reaches_the_exp
     weights, indicator = stored[:, -1], stored[:, 2]                   # the last column, and s's indicator
     np.testing.assert_array_equal(np.sort(weights[indicator == 1]), [4.0, 4.0])
     assert set(weights[indicator == 0].tolist()) == {1.0}
+
+
+def test_a_larger_idle_threshold_also_drops_hesitations_and_reaches_the_expert_buffer():
+    from dac_ros.core import AgentConfig, DACAgent
+
+    ep = _episode([[0.04, 0], [0.5, 0.02], [0, -0.03], [0.05, 0.01], [0.02, 0]])   # the last (terminal) step small
+    kept = expert_transitions([ep], absorbing=True, idle_action=0.045)
+    np.testing.assert_array_equal(kept.observations[:, 0], [1, 3, 4, 0])         # 0.5 and 0.05 moves, terminal, absorbing
+    assert expert_transitions([ep], absorbing=True).size == 6                     # the default: nothing is exactly zero
+    agent = DACAgent(2, 2, AgentConfig(subsampling=1, idle_action=0.045), [ep], seed=0)
+    assert len(agent.expert) == 4

@@ -56,6 +56,52 @@ def test_the_success_target_holds_only_for_patience_evaluations_in_a_row():
     assert target_held(rows(0.5, 1.0), LoopConfig(stop_at_success=1.0, stop_patience=1))
 
 
+class Unversioned(DACAgent):
+    """The same agent without a policy version: every evaluation runs."""
+    policy_version = None
+
+
+class CountingResets(PointReach):
+    resets = 0
+
+    def reset(self, *args, **kwargs):
+        CountingResets.resets += 1
+        return super().reset(*args, **kwargs)
+
+
+def test_an_evaluation_of_a_policy_that_has_not_changed_is_repeated_and_finds_what_running_it_finds():
+    """Before the actor's first update every evaluation would find what the first one found: it is
+    repeated (marked so) and runs no episode; from the first actor step on, each one runs. The
+    curve is the very one of a run that evaluates every time."""
+    cfg = variant("dac", AgentConfig(start_steps=100, td3=TD3Config(actor_hidden=(32, 32), critic_hidden=(32, 32),
+                                                                    actor_warmup_updates=300)))
+    loop = LoopConfig(total_steps=800, eval_every=100, dense_eval_until=0, eval_episodes=3)
+    demos = point_reach_demonstrations(5, seed=1)
+    curves = {}
+    for kind in (DACAgent, Unversioned):
+        CountingResets.resets = 0
+        rows = TrainingLoop(kind(PointReach.obs_dim, PointReach.act_dim, cfg, demos, seed=0), PointReach(),
+                            CountingResets(), loop).run()
+        curves[kind] = rows, CountingResets.resets
+    rows, resets = curves[DACAgent]
+    every, every_resets = curves[Unversioned]
+    repeated = [bool(r.get("repeated")) for r in rows]
+    assert repeated[0] is False and any(repeated) and not all(repeated[1:])
+    for before, row in zip(rows, rows[1:]):
+        assert row.get("repeated", False) == (row["policy_version"] == before["policy_version"])
+    assert rows[-1]["policy_version"] > 0
+    assert resets == loop.eval_episodes * repeated.count(False)
+    assert every_resets == loop.eval_episodes * len(every) > resets and not any(r.get("repeated") for r in every)
+    assert [(r["env_steps"], r["success_rate"], r["mean_return"], r["mean_length"]) for r in rows] == \
+        [(r["env_steps"], r["success_rate"], r["mean_return"], r["mean_length"]) for r in every]
+
+
+def test_a_repeated_evaluation_is_not_another_one_in_a_row_for_the_early_stop():
+    cfg = LoopConfig(stop_at_success=0.9, stop_patience=2)
+    assert not target_held([{"success_rate": 1.0}, {"success_rate": 1.0, "repeated": True}], cfg)
+    assert target_held([{"success_rate": 1.0}, {"success_rate": 1.0, "repeated": True}, {"success_rate": 0.95}], cfg)
+
+
 def test_evaluation_counts_success_and_return():
     env = PointReach()
     toward_goal = lambda obs: np.clip(obs[2:] / env.step_size, -1, 1)  # noqa: E731

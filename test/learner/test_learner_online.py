@@ -122,6 +122,27 @@ def test_updates_wait_for_evaluation_episodes():
     assert learner.run_updates(10) == {} and agent.pending_updates == 5
 
 
+def test_online_an_unchanged_policy_is_not_evaluated_again_as_in_process():
+    """Evaluations before the actor's first update are repeated rows, with no evaluation episode."""
+    loop = replace(LOOP, total_steps=800, eval_every=100, dense_eval_every=0)
+    cfg = small_agent().config
+    cfg = replace(cfg, td3=replace(cfg.td3, actor_warmup_updates=300))   # the actor starts within the run
+
+    def agent() -> DACAgent:
+        return DACAgent(PointReach.obs_dim, PointReach.act_dim, cfg, point_reach_demonstrations(5, seed=1), seed=0)
+
+    reference = TrainingLoop(agent(), PointReach(), PointReach(), loop).run()
+    learner = OnlineLearner(agent(), ["sim0"], POINT_REACH_STEPS, OnlineConfig(loop=loop, max_update_lag=0))
+    sims = FakeSims(["sim0"])
+    sims.run(learner)
+    keys = ("env_steps", "success_rate", "policy_version", "repeated")
+    assert [tuple(r.get(k) for k in keys) for r in learner.evaluation.rows] == \
+        [tuple(r.get(k) for k in keys) for r in reference]
+    ran = sum(not r.get("repeated") for r in reference)
+    assert 1 < ran < len(reference)
+    assert sum(ev for _, _, _, ev in sims.log) == loop.eval_episodes * ran
+
+
 def started_learner(max_update_lag: int = 100, **liveness):
     """A learner training on simulator "a" (no initial evaluation), its first command sent."""
     agent = small_agent()
@@ -371,6 +392,10 @@ class ExpertAfter(DACAgent):
     ``expert_from`` env steps: evaluations before that fail, those after succeed."""
 
     expert_from = 300
+
+    @property
+    def policy_version(self):   # its policy is not the actor's: say it may change at every step
+        return self.env_steps
 
     def act(self, obs, explore):
         if explore or self.env_steps < self.expert_from:

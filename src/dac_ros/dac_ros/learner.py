@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from dac_ros.core.config import VARIANTS
+from dac_ros.core.evaluation import repeat_if_unchanged
 from dac_ros.core.training import LoopConfig, next_eval_step, target_held
 from dac_ros.liveness import Awaited, LivenessConfig, PeerGone, busy_gap
 from dac_ros.settings import documented, non_empty, non_negative, one_of, positive
@@ -188,17 +189,31 @@ class EvaluationRounds:
     def complete(self) -> bool:
         return len(self.results) >= self.loop.eval_episodes
 
-    def close(self, env_steps: int, episodes: int, final: bool) -> dict[str, Any]:
+    def close(self, env_steps: int, episodes: int, final: bool, policy_version: int | None = None) -> dict[str, Any]:
         """Sum the round up into its row; the next round is scheduled from ``env_steps``."""
         successes, returns, lengths = zip(*self.results)
         row = {"env_steps": env_steps, "episodes": episodes, "success_rate": float(np.mean(successes)),
                "mean_return": float(np.mean(returns)), "std_return": float(np.std(returns)),
-               "mean_length": float(np.mean(lengths))}
+               "mean_length": float(np.mean(lengths)),
+               **({} if policy_version is None else {"policy_version": int(policy_version)})}
+        return self._add(row, final)
+
+    def repeat_if_unchanged(self, policy_version: int | None, env_steps: int, episodes: int, steps_taken: int,
+                            final: bool) -> bool:
+        """Before a round starts: the policy has not changed since the last evaluation
+        (:func:`repeat_if_unchanged`), so its row is repeated and no episode runs. The next round
+        is scheduled from ``steps_taken`` (held steps included), so it is not due at once."""
+        row = None if self.handed_out else repeat_if_unchanged(self.rows, policy_version, env_steps, episodes)
+        if row is not None:
+            self._add(row, final, steps_taken)
+        return row is not None
+
+    def _add(self, row: dict[str, Any], final: bool, scheduled_from: int | None = None) -> dict[str, Any]:
         self.rows.append(row)
         self.new_rows.append(row)
         self.results, self.handed_out = [], 0
         self.final_done = final or target_held(self.rows, self.loop)   # the last one: no other evaluation
-        self.next_at = next_eval_step(env_steps, self.loop)
+        self.next_at = next_eval_step(row["env_steps"] if scheduled_from is None else scheduled_from, self.loop)
         return row
 
 
@@ -240,6 +255,10 @@ class OnlineLearner:
         return target_held(self.evaluation.rows, self.cfg.loop)
 
     @property
+    def _policy_version(self) -> int | None:
+        return getattr(self.agent, "policy_version", None)
+
+    @property
     def evaluation_due(self) -> bool:
         """An evaluation is due or running (training episodes finish, then evaluation episodes run)."""
         return self.evaluation.due(self.steps_taken, self.done_training)
@@ -266,6 +285,9 @@ class OnlineLearner:
         if self.evaluation_due:
             if self.agent.pending_updates > 0:
                 return []  # evaluate the policy after its updates, as in-process; poll() starts it
+            if self.evaluation.repeat_if_unchanged(self._policy_version, self.agent.env_steps, self.agent.episodes,
+                                                   self.steps_taken, final=self.done_training):
+                return self._next_episode(sim)
             seed = self.evaluation.next_seed()
             if seed is not None:
                 return self._reset(sim, seed, evaluation=True)
@@ -289,7 +311,8 @@ class OnlineLearner:
     def _maybe_finish_evaluation(self) -> list[Output]:
         if not self.evaluation.complete or any(s.phase is not Phase.IDLE for s in self.sims.values()):
             return []
-        self.evaluation.close(self.agent.env_steps, self.agent.episodes, final=self.done_training)
+        self.evaluation.close(self.agent.env_steps, self.agent.episodes, final=self.done_training,
+                              policy_version=self._policy_version)
         outputs: list[Output] = []
         for sim in self.sims.values():
             outputs += self._next_episode(sim)

@@ -101,7 +101,7 @@ class RunKeeper:
         for row in self.learner.evaluation.new_rows:
             self.run.record_evaluation(self.agent, row)
             lines.append(f"evaluation at {row['env_steps']} env steps: success {row['success_rate']:.2f}, "
-                         f"return {row['mean_return']:.2f}")
+                         f"return {row['mean_return']:.2f}" + (" (policy unchanged: repeated)" if row.get("repeated") else ""))
         self.learner.evaluation.new_rows.clear()
         return lines
 

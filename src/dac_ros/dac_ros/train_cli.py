@@ -59,6 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
                            "did for Kuka; 20 otherwise, the paper's MuJoCo setting)")
     task.add_argument("--keep-idle", action="store_true",
                       help="keep demonstration steps with a zero action (teleoperation pauses; dropped by default)")
+    task.add_argument("--idle-action", type=float, default=agent.idle_action,
+                      help=AgentConfig.__dataclass_fields__["idle_action"].metadata["help"])
 
     algo = p.add_argument_group("algorithm")
     algo.add_argument("--algo", default="dac", choices=sorted(VARIANT_HELP),
@@ -131,7 +133,7 @@ def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
     else:
         assert args.algo in VARIANTS
         base = AgentConfig(subsampling=subsampling, normalize_observations=args.normalize_obs,
-                           keep_idle_expert_steps=args.keep_idle,
+                           keep_idle_expert_steps=args.keep_idle, idle_action=args.idle_action,
                            expert_absorbing_weight=args.absorbing_weight, start_steps=args.start_steps, schedule=args.schedule,
                            updates_per_step=args.updates_per_step, device=args.device,
                            td3=TD3Config(actor_hidden=hidden, critic_hidden=hidden,

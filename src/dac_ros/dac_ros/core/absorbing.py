@@ -153,8 +153,9 @@ def scale_absorbing_weights(transitions: Transitions, factor: float) -> Transiti
 IDLE_ACTION = 1e-6
 
 
-def drop_idle(transitions: Transitions) -> Transitions:
-    """Remove the ordinary idle transitions (zero action, mask 1) of one wrapped episode.
+def drop_idle(transitions: Transitions, threshold: float = IDLE_ACTION) -> Transitions:
+    """Remove the ordinary idle transitions (every action component at most ``threshold`` in
+    magnitude, mask 1) of one wrapped episode.
 
     Teleoperated demonstrations hold many: the operator's reaction time, pauses,
     re-clutching (about half the steps of the synthetic operator's Kuka-Reach
@@ -163,16 +164,17 @@ def drop_idle(transitions: Transitions) -> Transitions:
     removing some leaves the rest valid; the step into a terminal state and the
     absorbing transition are always kept.
     """
-    idle = (np.abs(transitions.actions).max(axis=1) <= IDLE_ACTION) & (transitions.masks == NOT_DONE)
+    idle = (np.abs(transitions.actions).max(axis=1) <= threshold) & (transitions.masks == NOT_DONE)
     return transitions.select(~idle) if idle.any() and not idle.all() else transitions
 
 
 def expert_transitions(episodes: list[Episode], absorbing: bool = True, subsampling: int = 1,
                        rng: np.random.Generator | None = None, keep_idle: bool = False,
-                       absorbing_weight: float = 1.0) -> Transitions:
+                       absorbing_weight: float = 1.0, idle_action: float = IDLE_ACTION) -> Transitions:
     """Wrap and subsample expert episodes, a fresh random offset per episode.
 
-    Idle transitions are dropped first (see :func:`drop_idle`) unless ``keep_idle``; the
+    Idle transitions (no action component above ``idle_action``) are dropped first (see
+    :func:`drop_idle`) unless ``keep_idle``; the
     absorbing transitions' weights are multiplied by ``absorbing_weight``.
     """
     if not episodes:
@@ -182,7 +184,7 @@ def expert_transitions(episodes: list[Episode], absorbing: bool = True, subsampl
     for episode in episodes:
         wrapped = wrap_episode(episode, absorbing)
         if not keep_idle:
-            wrapped = drop_idle(wrapped)
+            wrapped = drop_idle(wrapped, idle_action)
         offset = int(rng.integers(subsampling)) if subsampling > 1 else 0
         parts.append(subsample(wrapped, subsampling, offset))
     return scale_absorbing_weights(Transitions.concatenate(parts), absorbing_weight)

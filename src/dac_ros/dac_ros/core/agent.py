@@ -100,6 +100,12 @@ class DACAgent:
         return self.td3.actor_steps
 
     @property
+    def policy_version(self) -> int:
+        """Changes whenever the noise-free policy may have: the actor updates so far (the observation
+        normaliser is fixed). Evaluations of one version find the same (``repeat_if_unchanged``)."""
+        return self.td3.actor_steps
+
+    @property
     def discriminator_steps(self) -> int:
         return 0 if self.reward_model is None else self.reward_model.steps
 
@@ -117,11 +123,11 @@ class DACAgent:
         first = self.expert is None
         rng = np.random.default_rng([self.seed, 1] if first else [self.seed, 2, len(self.expert)])
         data = expert_transitions(episodes, absorbing=cfg.absorbing, subsampling=cfg.subsampling, rng=rng,
-                                  keep_idle=cfg.keep_idle_expert_steps,
+                                  keep_idle=cfg.keep_idle_expert_steps, idle_action=cfg.idle_action,
                                   absorbing_weight=cfg.expert_absorbing_weight)
         if first and cfg.normalize_observations:
             stats = expert_transitions(episodes, absorbing=cfg.absorbing, subsampling=1,
-                                       keep_idle=cfg.keep_idle_expert_steps)
+                                       keep_idle=cfg.keep_idle_expert_steps, idle_action=cfg.idle_action)
             self.normalizer = ObservationNormalizer.from_transitions(stats)
         if self.normalizer is not None:
             data = self.normalizer.transitions(data)

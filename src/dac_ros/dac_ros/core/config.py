@@ -76,6 +76,9 @@ class AgentConfig:
     keep_idle_expert_steps: bool = documented(False, "keep demonstration steps whose action is zero (teleoperation "
                                              "pauses); by default they are dropped from the expert buffer, "
                                              "which otherwise rewards standing still")
+    idle_action: float = documented(1e-6, "a demonstration step is idle when no component of its action (in "
+                                   "[-1, 1] units) exceeds this: a zero displacement by default; larger "
+                                   "values also drop an operator's hesitations", check=non_negative)
     expert_absorbing_weight: float = documented(1.0, "weight of the demonstrations' absorbing transitions in the "
                                                "discriminator loss (paper: 1). The discriminator scores the "
                                                "absorbing state by how often each side ends its episodes, so a "

@@ -57,6 +57,23 @@ def evaluate(env: Any, policy: Policy, episodes: int, seed: int) -> EvalResult:
                       returns)
 
 
+def repeat_if_unchanged(earlier: list[dict[str, Any]], policy_version: int | None, env_steps: int,
+                        episodes: int) -> dict[str, Any] | None:
+    """The row of an evaluation that need not run, or None (run it).
+
+    An evaluation is a function of the noise-free policy alone (the same starts every time, no
+    noise, a deterministic simulator), and a DAC agent's policy changes only when its actor takes
+    a step (``DACAgent.policy_version``). So when the last evaluation's row carries the same
+    ``policy_version``, this one would find what that one found: its row is repeated for the new
+    step count, marked ``repeated`` (the early stop does not count it as another evaluation in a
+    row). Before the actor's first update (the warm-up) this saves every evaluation but the
+    first. ``policy_version`` None (an agent without one): always run it.
+    """
+    if policy_version is None or not earlier or earlier[-1].get("policy_version") != policy_version:
+        return None
+    return {**earlier[-1], "env_steps": int(env_steps), "episodes": int(episodes), "repeated": True}
+
+
 def random_policy(action_dim: int, seed: int) -> Policy:
     """Uniform actions in ``[-1, 1]^action_dim`` (the paper's 0 of the normalised score)."""
     rng = np.random.default_rng(seed)

@@ -11,7 +11,7 @@ from typing import Any, Callable
 
 from dac_ros.core.agent import DACAgent
 from dac_ros.core.bc import BCAgent
-from dac_ros.core.evaluation import evaluate
+from dac_ros.core.evaluation import evaluate, repeat_if_unchanged
 from dac_ros.settings import documented, non_negative, positive, unit_interval
 
 Callback = Callable[[dict[str, Any]], None]
@@ -36,8 +36,9 @@ class LoopConfig:
 
 
 def target_held(evaluations: list[dict[str, Any]], cfg: LoopConfig) -> bool:
-    """The last ``cfg.stop_patience`` evaluations all reached ``cfg.stop_at_success`` (never when it is 0)."""
-    recent = evaluations[-cfg.stop_patience:]
+    """The last ``cfg.stop_patience`` evaluations all reached ``cfg.stop_at_success`` (never when it is 0).
+    A repeated row (:func:`repeat_if_unchanged`: the same policy as the row before) is not another one."""
+    recent = [row for row in evaluations if not row.get("repeated")][-cfg.stop_patience:]
     return (cfg.stop_at_success > 0 and len(recent) == cfg.stop_patience
             and all(row["success_rate"] >= cfg.stop_at_success for row in recent))
 
@@ -85,9 +86,14 @@ class TrainingLoop:
         return target_held(self.earlier + self.evaluations, self.cfg)
 
     def evaluate(self) -> dict[str, Any]:
-        result = evaluate(self.eval_env, lambda o: self.agent.act(o, explore=False), self.cfg.eval_episodes,
-                          self.cfg.eval_seed)
-        row = {"env_steps": self.agent.env_steps, "episodes": self.agent.episodes, **result.as_dict()}
+        agent = self.agent
+        policy_version = getattr(agent, "policy_version", None)
+        row = repeat_if_unchanged(self.earlier + self.evaluations, policy_version, agent.env_steps, agent.episodes)
+        if row is None:
+            result = evaluate(self.eval_env, lambda o: agent.act(o, explore=False), self.cfg.eval_episodes,
+                              self.cfg.eval_seed)
+            row = {"env_steps": agent.env_steps, "episodes": agent.episodes, **result.as_dict(),
+                   **({} if policy_version is None else {"policy_version": int(policy_version)})}
         self.evaluations.append(row)
         if self.on_eval:
             self.on_eval(row)
