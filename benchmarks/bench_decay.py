@@ -39,7 +39,12 @@ TASK = "KukaReach-v0"
 VARIANTS = {
     "paper": ([], "the paper's settings"),
     "absorbing-weight-4": (["--absorbing-weight", "4"], "the demonstrations' absorbing transitions weighted 4"),
+    "absorbing-weight-4-idle-0.05": (["--absorbing-weight", "4", "--idle-action", "0.05"],
+                                     "weighted 4, and steps with no action component above 0.05 dropped as idle "
+                                     "(hesitations)"),
 }
+#: The idle threshold of the last variant, for the demonstrations' note.
+HESITATION = 0.05
 PLOT = HERE / "plots" / "decay.png"
 PLOT_ABSORBING = HERE / "plots" / "decay_absorbing.png"
 
@@ -214,10 +219,13 @@ def main() -> int:
 
     demos = load_demonstrations(TASK, session)
     lengths = [len(d) for d in demos]
-    idle = sum(int((np.abs(d.actions).max(axis=1) <= IDLE_ACTION).sum()) for d in demos)
+    largest = [np.abs(d.actions).max(axis=1) for d in demos]
+    idle = sum(int((a <= IDLE_ACTION).sum()) for a in largest)
+    hesitant = sum(int(((a > IDLE_ACTION) & (a <= HESITATION)).sum()) for a in largest)
     demo_note = (f"Demonstrations: {len(demos)} episodes by the synthetic operator (novice), {sum(lengths)} steps, "
                  f"length median {np.median(lengths):.0f} (range {min(lengths)}-{max(lengths)}), {idle} of them "
-                 f"idle (zero action, dropped from the expert buffer).")
+                 f"idle (zero action, dropped from the expert buffer) and {hesitant} more with no action component "
+                 f"above {HESITATION} (hesitations: the operator's small corrections and the slow ends of its moves).")
     runs = {v: {s: r for s in args.seeds if (r := summarise(args.work / f"{v}-s{s}")) is not None}
             for v in args.variants}
     report(args, runs, demo_note)

@@ -126,6 +126,7 @@ def train(procs: Processes, args: argparse.Namespace, session: Path, run_dir: Pa
                           f"eval_every:={args.eval_every}", f"dense_eval_every:={args.eval_every}",
                           f"dense_eval_until:={args.steps}", f"checkpoint_every:={args.eval_every}",
                           f"agent.expert_absorbing_weight:={float(args.absorbing_weight)}",
+                          f"agent.idle_action:={float(args.idle_action)}",
                           f"stop_at_success:={float(args.stop_at_success)}", f"stop_patience:={args.stop_patience}")
     run = Run(run_dir)
     seen = 0
@@ -208,6 +209,10 @@ def main() -> int:
     parser.add_argument("--absorbing-weight", type=float, default=4.0,
                         help="the learner's agent.expert_absorbing_weight: 4 for teleoperated demonstrations, "
                              "which keeps DAC from learning to linger (the paper: 1; benchmarks/REPORT.md, "
+                             "late decay)")
+    parser.add_argument("--idle-action", type=float, default=0.05,
+                        help="the learner's agent.idle_action: 0.05 also drops an operator's hesitations (steps "
+                             "with no action component above it) from the expert buffer (benchmarks/REPORT.md, "
                              "late decay)")
     parser.add_argument("--eval-every", type=int, default=500, help="environment steps between evaluations")
     loop_fields = LoopConfig.__dataclass_fields__

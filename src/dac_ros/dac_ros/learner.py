@@ -198,14 +198,13 @@ class EvaluationRounds:
                **({} if policy_version is None else {"policy_version": int(policy_version)})}
         return self._add(row, final)
 
-    def repeat_if_unchanged(self, policy_version: int | None, env_steps: int, episodes: int, steps_taken: int,
-                            final: bool) -> bool:
+    def repeat_if_unchanged(self, policy_version: int | None, env_steps: int, episodes: int, steps_taken: int) -> bool:
         """Before a round starts: the policy has not changed since the last evaluation
         (:func:`repeat_if_unchanged`), so its row is repeated and no episode runs. The next round
         is scheduled from ``steps_taken`` (held steps included), so it is not due at once."""
         row = None if self.handed_out else repeat_if_unchanged(self.rows, policy_version, env_steps, episodes)
         if row is not None:
-            self._add(row, final, steps_taken)
+            self._add(row, False, steps_taken)
         return row is not None
 
     def _add(self, row: dict[str, Any], final: bool, scheduled_from: int | None = None) -> dict[str, Any]:
@@ -285,8 +284,10 @@ class OnlineLearner:
         if self.evaluation_due:
             if self.agent.pending_updates > 0:
                 return []  # evaluate the policy after its updates, as in-process; poll() starts it
-            if self.evaluation.repeat_if_unchanged(self._policy_version, self.agent.env_steps, self.agent.episodes,
-                                                   self.steps_taken, final=self.done_training):
+            # The last evaluation always runs: the run's final figure, and its resets confirm the steps held
+            # from the last training episodes.
+            if not self.done_training and self.evaluation.repeat_if_unchanged(
+                    self._policy_version, self.agent.env_steps, self.agent.episodes, self.steps_taken):
                 return self._next_episode(sim)
             seed = self.evaluation.next_seed()
             if seed is not None:

@@ -67,7 +67,8 @@ def repeat_if_unchanged(earlier: list[dict[str, Any]], policy_version: int | Non
     ``policy_version``, this one would find what that one found: its row is repeated for the new
     step count, marked ``repeated`` (the early stop does not count it as another evaluation in a
     row). Before the actor's first update (the warm-up) this saves every evaluation but the
-    first. ``policy_version`` None (an agent without one): always run it.
+    first. ``policy_version`` None (an agent without one): always run it. The callers always
+    run a run's last evaluation.
     """
     if policy_version is None or not earlier or earlier[-1].get("policy_version") != policy_version:
         return None

@@ -86,9 +86,12 @@ class TrainingLoop:
         return target_held(self.earlier + self.evaluations, self.cfg)
 
     def evaluate(self) -> dict[str, Any]:
+        """One evaluation: run, or repeated when the policy has not changed (never the last one)."""
         agent = self.agent
         policy_version = getattr(agent, "policy_version", None)
-        row = repeat_if_unchanged(self.earlier + self.evaluations, policy_version, agent.env_steps, agent.episodes)
+        final = agent.env_steps >= self.cfg.total_steps
+        row = None if final else repeat_if_unchanged(self.earlier + self.evaluations, policy_version,
+                                                     agent.env_steps, agent.episodes)
         if row is None:
             result = evaluate(self.eval_env, lambda o: agent.act(o, explore=False), self.cfg.eval_episodes,
                               self.cfg.eval_seed)
