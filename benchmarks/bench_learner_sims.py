@@ -47,8 +47,10 @@ def run_config(n: int, steps: int, tmp: Path) -> dict:
         stop(learner)
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     marks = [(r["env_steps"], r["time"]) for r in rows if r["kind"] == "checkpoint"]
-    warm = [m for m in marks if m[0] <= 1000]
-    trained = [m for m in marks if m[0] >= 1000]
+    # Updates start at 1000 env steps; with several simulators a checkpoint lands at the first episode
+    # boundary after its mark, so the phases meet at the first checkpoint at or after 1000.
+    boundary = next((i for i, m in enumerate(marks) if m[0] >= 1000), len(marks))
+    warm, trained = marks[:boundary + 1], marks[boundary:]
 
     def rate(points):
         if len(points) < 2:
@@ -83,10 +85,14 @@ def main() -> None:
              r["exit_code"]] for r in results]
     body = (f"Command: `python benchmarks/bench_learner_sims.py --steps {args.steps}`. `dac_learner` (DAC, 10 scripted "
             "Kuka-Reach demonstrations) driving N `kuka_sim` nodes in lockstep, one replay buffer; rates between "
-            "checkpoints: warm-up = the 1000 random-action steps (no updates), training = after it (one gradient update "
+            "checkpoints: warm-up = the 1000 random-action steps (no updates; up to the first checkpoint at or after "
+            "1000), training = after it (one gradient update "
             "per env step, the paper's schedule). All processes share the machine's 2 cores.\n\n"
             + markdown_table(["simulators", "warm-up steps/s", "vs 1", "training steps/s", "vs 1", "learner exit"], rows))
-    write_section("learner_sims", "dac_learner with 1, 2 and 4 simulators", body, {"results": results})
+    sims = ", ".join(str(r["sims"]) for r in results)
+    headline = (", ".join(f"{r['training_steps_per_s']:.0f}" for r in results)
+                + f" env steps/s while training with {sims} simulators")
+    write_section("learner_sims", "dac_learner with 1, 2 and 4 simulators", body, {"results": results}, headline)
     print(body)
 
 
