@@ -133,7 +133,8 @@ def main() -> None:
             f"![curves](plots/{plot.name})")
     write_section("learner_vs_inprocess", "dac_learner over ROS against the in-process trainer", body,
                   {"args": vars(args), "recorded": recorded,
-                   "results": {n: [{k: v for k, v in o.items()} for o in rs] for n, rs in results.items()}})
+                   "results": {n: [{k: v for k, v in o.items()} for o in rs] for n, rs in results.items()}},
+                  f"wall time over ROS {ratio:.2f} of in-process (median; goal at most 1.3)")
     print(body)
 
 
