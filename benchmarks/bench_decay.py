@@ -35,16 +35,16 @@ sys.path.insert(0, str(ROOT / "tools"))
 from report import markdown_table, write_section  # noqa: E402
 
 TASK = "KukaReach-v0"
+#: The idle threshold of the last variant (``--idle-action``), also in the demonstrations' note.
+HESITATION = 0.05
 #: Variant name -> (dac_train flags, what it is).
 VARIANTS = {
     "paper": ([], "the paper's settings"),
     "absorbing-weight-4": (["--absorbing-weight", "4"], "the demonstrations' absorbing transitions weighted 4"),
-    "absorbing-weight-4-idle-0.05": (["--absorbing-weight", "4", "--idle-action", "0.05"],
-                                     "weighted 4, and steps with no action component above 0.05 dropped as idle "
-                                     "(hesitations)"),
+    f"absorbing-weight-4-idle-{HESITATION}": (["--absorbing-weight", "4", "--idle-action", str(HESITATION)],
+                                              f"weighted 4, and steps with no action component above {HESITATION} "
+                                              "dropped as idle (hesitations)"),
 }
-#: The idle threshold of the last variant, for the demonstrations' note.
-HESITATION = 0.05
 PLOT = HERE / "plots" / "decay.png"
 PLOT_ABSORBING = HERE / "plots" / "decay_absorbing.png"
 

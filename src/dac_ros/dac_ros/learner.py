@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 
 from dac_ros.core.config import VARIANTS
-from dac_ros.core.evaluation import repeat_if_unchanged
+from dac_ros.core.evaluation import repeat_if_unchanged, version_field
 from dac_ros.core.training import LoopConfig, next_eval_step, target_held
 from dac_ros.liveness import Awaited, LivenessConfig, PeerGone, busy_gap
 from dac_ros.settings import documented, non_empty, non_negative, one_of, positive
@@ -195,7 +195,7 @@ class EvaluationRounds:
         row = {"env_steps": env_steps, "episodes": episodes, "success_rate": float(np.mean(successes)),
                "mean_return": float(np.mean(returns)), "std_return": float(np.std(returns)),
                "mean_length": float(np.mean(lengths)),
-               **({} if policy_version is None else {"policy_version": int(policy_version)})}
+               **version_field(policy_version)}
         return self._add(row, final)
 
     def repeat_if_unchanged(self, policy_version: int | None, env_steps: int, episodes: int, steps_taken: int) -> bool:

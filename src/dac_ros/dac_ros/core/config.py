@@ -12,6 +12,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from dac_ros.core.absorbing import IDLE_ACTION
 from dac_ros.core.device import device_name
 from dac_ros.settings import all_positive, documented, non_negative, one_of, positive, tuple_fields, unit_interval
 
@@ -76,7 +77,7 @@ class AgentConfig:
     keep_idle_expert_steps: bool = documented(False, "keep demonstration steps whose action is zero (teleoperation "
                                              "pauses); by default they are dropped from the expert buffer, "
                                              "which otherwise rewards standing still")
-    idle_action: float = documented(1e-6, "a demonstration step is idle when no component of its action (in "
+    idle_action: float = documented(IDLE_ACTION, "a demonstration step is idle when no component of its action (in "
                                    "[-1, 1] units) exceeds this: a zero displacement by default; larger "
                                    "values also drop an operator's hesitations", check=non_negative)
     expert_absorbing_weight: float = documented(1.0, "weight of the demonstrations' absorbing transitions in the "

@@ -57,6 +57,11 @@ def evaluate(env: Any, policy: Policy, episodes: int, seed: int) -> EvalResult:
                       returns)
 
 
+def version_field(policy_version: int | None) -> dict[str, int]:
+    """The ``policy_version`` entry of an evaluation row (none for an agent without one)."""
+    return {} if policy_version is None else {"policy_version": int(policy_version)}
+
+
 def repeat_if_unchanged(earlier: list[dict[str, Any]], policy_version: int | None, env_steps: int,
                         episodes: int) -> dict[str, Any] | None:
     """The row of an evaluation that need not run, or None (run it).

@@ -11,7 +11,7 @@ from typing import Any, Callable
 
 from dac_ros.core.agent import DACAgent
 from dac_ros.core.bc import BCAgent
-from dac_ros.core.evaluation import evaluate, repeat_if_unchanged
+from dac_ros.core.evaluation import evaluate, repeat_if_unchanged, version_field
 from dac_ros.settings import documented, non_negative, positive, unit_interval
 
 Callback = Callable[[dict[str, Any]], None]
@@ -96,7 +96,7 @@ class TrainingLoop:
             result = evaluate(self.eval_env, lambda o: agent.act(o, explore=False), self.cfg.eval_episodes,
                               self.cfg.eval_seed)
             row = {"env_steps": agent.env_steps, "episodes": agent.episodes, **result.as_dict(),
-                   **({} if policy_version is None else {"policy_version": int(policy_version)})}
+                   **version_field(policy_version)}
         self.evaluations.append(row)
         if self.on_eval:
             self.on_eval(row)
