@@ -5,9 +5,11 @@ TD3 step (twin critics, the delayed actor every second step, target updates), wi
 reward of the TD3 batch recomputed by the discriminator. SB3's ``TD3.train()`` does the
 TD3 step alone. Same 400-300 networks, batch 100, policy delay 2, one CPU thread,
 Kuka-Reach dimensions (42-dim observation, 3-dim action); buffers pre-filled with random
-transitions. The full update runs three times on the same networks and batches: as the
+transitions. The full update runs four times on the same networks and batches: as the
 agent runs it, with autograd's discriminator step instead of the MLP discriminator's
-hand-written (closed-form) one, and with torch's ``Optimizer.step`` instead of LeanAdam's.
+hand-written (closed-form) one, with torch's ``Optimizer.step`` instead of LeanAdam's, and
+with each TD3 batch's rewards scored in a discriminator pass of its own instead of up to
+``SCORED_TOGETHER`` batches in one.
 The contestants are timed in turns (the order rotating each round), ``--repeats`` times,
 and medians reported, of wall-clock time and of the thread's CPU time (on a shared
 machine the latter leaves out the time other processes hold the core); the closed-form
@@ -38,11 +40,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report import markdown_table, write_section  # noqa: E402
 
 from dac_ros.core import AgentConfig, DACAgent, Episode, TD3Config, variant  # noqa: E402
+from dac_ros.core.agent import SCORED_TOGETHER  # noqa: E402
 
 OBS_DIM, ACT_DIM = 42, 3
 DAC = "DAC full update (ours)"
 AUTOGRAD = "DAC full update, autograd discriminator step"
 TORCH_STEP = "DAC full update, torch's Optimizer.step"
+ONE_BY_ONE = "DAC full update, each TD3 batch scored on its own"
 
 
 def random_episode(rng: np.random.Generator, steps: int) -> Episode:
@@ -65,8 +69,10 @@ def with_torch_optimizers(agent: DACAgent) -> DACAgent:
     return agent
 
 
-def our_agent(name: str, rng: np.random.Generator, fill: int, closed_form: bool = True) -> DACAgent:
-    """``fill`` random transitions; ``closed_form``: the MLP discriminator's hand-written step (else autograd's)."""
+def our_agent(name: str, rng: np.random.Generator, fill: int, closed_form: bool = True,
+              scored_together: int | None = None) -> DACAgent:
+    """``fill`` random transitions; ``closed_form``: the MLP discriminator's hand-written step (else autograd's);
+    ``scored_together``: TD3 batches scored in one discriminator pass (default: the agent's)."""
     demos = [random_episode(rng, 10) for _ in range(20)]
     # No actor warm-up: the actor updates every second step from the first, as SB3's does.
     config = AgentConfig(subsampling=1, td3=TD3Config(actor_warmup_updates=0))
@@ -76,6 +82,8 @@ def our_agent(name: str, rng: np.random.Generator, fill: int, closed_form: bool 
         agent.add_episode(random_episode(rng, 20))
     if agent.reward_model is not None:
         agent.reward_model.closed_form = closed_form
+    if scored_together is not None:
+        agent.scored_together = scored_together
     return agent
 
 
@@ -133,6 +141,7 @@ def main() -> None:
         DAC: our_agent("dac", np.random.default_rng(1), args.fill),
         AUTOGRAD: our_agent("dac", np.random.default_rng(1), args.fill, closed_form=False),  # same data
         TORCH_STEP: with_torch_optimizers(our_agent("dac", np.random.default_rng(1), args.fill)),  # same data
+        ONE_BY_ONE: our_agent("dac", np.random.default_rng(1), args.fill, scored_together=1),  # same data
         "TD3 update alone (ours)": our_agent("td3", rng, args.fill),
         "SB3 TD3.train()": sb3_model(rng, args.fill),
     }
@@ -213,13 +222,20 @@ def main() -> None:
                     "the same arithmetic on the same state) against `torch.optim.Adam.step` (its hooks, profiler "
                     "records and state collection on every call)")
     body += text
+    scoring_gain, scoring_cpu, scoring_wall, text = gain_over(
+        ONE_BY_ONE, f"The rewards of up to {SCORED_TOGETHER} TD3 batches scored in one discriminator pass (the "
+                    "discriminator does not change during the TD3 steps of the paper's schedule; the same rewards "
+                    "bit for bit) against a pass per batch")
+    body += text
     headline = (f"full DAC update {medians[dac] / sb3:.2f}x SB3 TD3 train() (goal 1.0x); our TD3 update alone "
                 f"{medians[td3] / sb3:.2f}x; the closed-form discriminator step makes the full update {gain - 1:+.0%} "
-                f"faster than autograd's, LeanAdam {lean_gain - 1:+.0%} faster than Optimizer.step")
+                f"faster than autograd's, LeanAdam {lean_gain - 1:+.0%} faster than Optimizer.step, scoring the TD3 "
+                f"batches together {scoring_gain - 1:+.0%} faster than one by one")
     write_section("update_speed", "Update speed: full DAC update vs SB3 TD3 train()", body,
                   {"updates": args.updates, "repeats": args.repeats, "rates": rates, "medians": medians,
                    "cpu_rates": cpu_rates, "cpu_medians": cpu_medians, "closed_form_gain_cpu": by_cpu,
                    "closed_form_gain_wall": by_wall, "lean_adam_gain_cpu": lean_cpu, "lean_adam_gain_wall": lean_wall,
+                   "scored_together_gain_cpu": scoring_cpu, "scored_together_gain_wall": scoring_wall,
                    "flops_per_update": flops, "gemm_gflops": gemm},
                   headline=headline)
     print(body)

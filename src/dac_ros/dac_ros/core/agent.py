@@ -18,11 +18,12 @@ and :class:`~dac_ros.core.discriminator.AdversarialReward`. Checkpoints are
 The paper's schedule (appendix A): after each episode of ``T`` steps, ``T``
 discriminator steps and then ``T`` TD3 steps. The per-step schedule books
 ``updates_per_step`` of each per environment step instead, for live streams.
-Rewards are never stored: every TD3 batch is scored by the latest discriminator.
+Rewards are never stored: every TD3 batch is scored by the latest discriminator (the batches of
+consecutive TD3 steps together, in one pass).
 """
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 import torch
@@ -36,6 +37,11 @@ from dac_ros.core.discriminator import AdversarialReward
 from dac_ros.core.episodes import Episode
 from dac_ros.core.normalization import ObservationNormalizer
 from dac_ros.core.td3 import TD3
+
+
+#: TD3 steps scored in one discriminator pass at most: bounds the rows held at once (the TD3 steps
+#: of a 1000-step MuJoCo episode would otherwise gather all their batches together).
+SCORED_TOGETHER = 100
 
 
 class _Stats:
@@ -89,6 +95,9 @@ class DACAgent:
         self._episode_steps = 0  # steps of the episode in progress
         self._owed = 0.0  # discriminator steps booked by the schedule, not yet run
         self._owed_td3 = 0.0  # TD3 steps booked, not yet run (they follow their batch's discriminator steps)
+        #: TD3 steps whose batches are scored in one discriminator pass (1: each on its own). Not a
+        #: learning setting: any value gives the same networks.
+        self.scored_together = SCORED_TOGETHER
 
     @property
     def td3_steps(self) -> int:
@@ -249,10 +258,10 @@ class DACAgent:
             self._owed -= 1
             budget -= 1
         if self._owed < 1:  # this batch's discriminator steps are done: its TD3 steps may run
-            while budget > 0 and self._owed_td3 >= 1:
-                stats.add(self._td3_step())
-                self._owed_td3 -= 1
-                budget -= 1
+            steps = min(budget, int(self._owed_td3))
+            for step_stats in self._td3_steps(steps):
+                stats.add(step_stats)
+            self._owed_td3 -= steps
         if not stats.sums:
             return {}
         out = stats.means()
@@ -268,12 +277,20 @@ class DACAgent:
         policy, expert = self.replay.sample(n), self.expert.sample(n)
         return self.reward_model.train_step(policy, expert, torch.rand(n, generator=self.generator).to(self.device))
 
-    def _td3_step(self) -> dict[str, torch.Tensor]:
+    def _td3_steps(self, count: int) -> Iterator[dict[str, torch.Tensor]]:
+        """``count`` TD3 steps. The discriminator does not change during them, so up to
+        ``scored_together`` steps' batches are drawn first, in the order one step at a time
+        draws them (rows, then target noise), and scored in one discriminator pass: the same
+        draws and rewards as step by step, with one pass's overhead instead of one per step."""
         n = self.config.td3.batch_size
-        batch = self.replay.sample(n)
-        target_noise = torch.randn((n, self.act_dim), generator=self.generator).to(self.device)
-        rewards = batch.rewards if self.reward_model is None else self.reward_model.rewards(batch)
-        return self.td3.train_step(batch, rewards, target_noise)
+        for first in range(0, count, self.scored_together):
+            draws = [(self.replay.sample_index(n), torch.randn((n, self.act_dim), generator=self.generator))
+                     for _ in range(min(self.scored_together, count - first))]
+            rows = self.replay.gather(torch.cat([index for index, _ in draws]))
+            rewards = rows.rewards if self.reward_model is None else self.reward_model.rewards(rows)
+            for i, (_, target_noise) in enumerate(draws):
+                yield self.td3.train_step(rows.rows(i * n, (i + 1) * n), rewards[i * n:(i + 1) * n],
+                                          target_noise.to(self.device))
 
     @torch.no_grad()
     def absorbing_values(self) -> dict[str, float]:

@@ -34,6 +34,10 @@ class Batch(NamedTuple):
     masks: torch.Tensor
     weights: torch.Tensor
 
+    def rows(self, start: int, stop: int) -> "Batch":
+        """Rows ``start:stop`` of the batch (views, not copies)."""
+        return Batch(*(t[start:stop] for t in self))
+
 
 class TransitionBuffer:
     """A ring buffer of wrapped transitions with uniform sampling (with replacement).
@@ -88,9 +92,16 @@ class TransitionBuffer:
 
     def sample(self, batch_size: int) -> Batch:
         """``batch_size`` transitions drawn uniformly with replacement."""
+        return self.gather(self.sample_index(batch_size))
+
+    def sample_index(self, batch_size: int) -> torch.Tensor:
+        """The rows :meth:`sample` would gather: ``(batch_size,)`` indices drawn uniformly with replacement."""
         if self._size == 0:
             raise RuntimeError("cannot sample from an empty buffer")
-        index = torch.randint(self._size, (batch_size,), generator=self.generator)
+        return torch.randint(self._size, (batch_size,), generator=self.generator)
+
+    def gather(self, index: torch.Tensor) -> Batch:
+        """The transitions at ``index`` (from :meth:`sample_index`), on the buffer's device."""
         return self._split(self._data.index_select(0, index).to(self.device))   # no copy on the CPU
 
     def all(self) -> Batch:
