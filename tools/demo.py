@@ -282,7 +282,7 @@ def main() -> int:
     report = "\n".join([
         f"# dac-ros demo: {args.task}",
         "",
-        f"- success of the deployed policy (`{chosen.name}`, {chosen.env_steps} env steps) on "
+        f"- success of the deployed policy (`{chosen.name}`, {chosen.steps} {chosen.unit}) on "
         f"{test['episodes']} held-out episodes: **{test['success_rate']:.2f}** "
         f"(mean length {test['mean_length']:.1f} steps)",
         f"- chosen on {args.validation_episodes} validation episodes: "

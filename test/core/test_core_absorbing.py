@@ -66,6 +66,15 @@ def test_expert_transitions_draw_a_fresh_offset_per_episode():
     np.testing.assert_allclose(data.weights[~ordinary], 1 / 20)
 
 
+def test_demonstrations_with_no_step_left_are_refused_with_the_reason():
+    # Truncated 5-step episodes (no absorbing transition): offsets 17, 12 and 10 of 20 fall past their ends.
+    short = [episode(5, terminated=False, truncated=True) for _ in range(3)]
+    with pytest.raises(ValueError, match=r"of 3 episodes \(15 steps\): subsampling 20 kept none"):
+        expert_transitions(short, subsampling=20, rng=np.random.default_rng(0))
+    # a terminated episode keeps its absorbing transition however it is subsampled
+    assert expert_transitions([episode(5, terminated=True)], subsampling=20, rng=np.random.default_rng(0)).size == 1
+
+
 def test_agent_observe_wraps_a_live_stream_like_an_episode():
     ep = episode(3, terminated=True)
     agent = DACAgent(2, 1, AgentConfig(reward="env", absorbing=True, start_steps=0), seed=0)

@@ -41,6 +41,17 @@ def test_live_demonstrations_wait_for_the_wanted_number_then_arrive_one_by_one()
     assert len(agent.expert) > before
 
 
+def test_a_live_demonstration_with_nothing_left_to_learn_from_is_skipped_with_the_reason():
+    agent, live = agent_without_demos(), LiveDemonstrations(CHECK, wanted=1)
+    assert agent.config.subsampling == 20
+    send_episode(live, agent, 1)
+    before = len(agent.expert)
+    lines = [live.add(agent, 2, step, MID, np.zeros(3), MID, False, step == 2, 0.0, frame="world")
+             for step in range(3)]   # cut by a time limit (no absorbing transition); this offset of 20 falls past its end
+    assert lines[-1].startswith("skipped a live demonstration of 3 steps: no demonstration step is left")
+    assert len(agent.expert) == before
+
+
 def test_a_bad_live_demonstration_step_is_refused_and_counted():
     agent, live = agent_without_demos(), LiveDemonstrations(CHECK, wanted=1)
     with pytest.raises(Rejected):

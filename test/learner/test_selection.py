@@ -4,6 +4,8 @@ import pytest
 import torch
 
 from dac_ros.core import AgentConfig, DACAgent, TD3Config
+from dac_ros.core.bc import BCAgent
+from dac_ros.core.config import BCConfig
 from dac_ros.run_dir import Run
 from dac_ros.selection import choose_checkpoint
 from dac_ros.tasks import VALIDATION_SEED
@@ -33,6 +35,14 @@ def agent_pushing(direction: float) -> DACAgent:
     agent = DACAgent(2, 1, AgentConfig(subsampling=1, td3=TD3Config(actor_hidden=(8,), critic_hidden=(8,))), seed=0)
     with torch.no_grad():
         agent.td3.actor.mlp.net[-2].bias.fill_(direction)
+    return agent
+
+
+def bc_pushing(direction: float, steps: int) -> BCAgent:
+    agent = BCAgent(2, 1, BCConfig(hidden=(8,)), seed=0)
+    with torch.no_grad():
+        agent.actor.mlp.net[-2].bias.fill_(direction)
+    agent.steps = steps
     return agent
 
 
@@ -71,3 +81,15 @@ def test_a_run_without_checkpoints_or_episodes_is_refused(tmp_path):
         choose_checkpoint(Run(tmp_path / "empty"), lambda: SignTask(0, []), episodes=3)
     with pytest.raises(ValueError, match="at least one episode"):
         choose_checkpoint(Run(tmp_path / "empty"), lambda: SignTask(0, []), episodes=0)
+
+
+def test_a_behavioural_cloning_run_is_chosen_from_the_same_way(tmp_path):
+    run = Run(tmp_path / "bc")
+    run.record_evaluation(bc_pushing(1.0, 100), {"env_steps": 0, "bc_steps": 100, "success_rate": 1.0,
+                                                 "mean_return": 1.0})
+    run.save(bc_pushing(-1.0, 200))
+    chosen, candidates = choose_checkpoint(run, lambda: SignTask(VALIDATION_SEED, []), episodes=4)
+    assert chosen.name == "latest.pt" and isinstance(chosen.agent, BCAgent)
+    assert {c.name: (c.steps, c.validation["success_rate"]) for c in candidates} == {"best.pt": (100, 0.0),
+                                                                                      "latest.pt": (200, 1.0)}
+    assert "200 gradient steps" in chosen.line()

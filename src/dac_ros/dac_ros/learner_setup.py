@@ -159,7 +159,10 @@ class LiveDemonstrations:
                 agent.add_expert_episodes(self.waiting)
                 self.waiting = []
             return line
-        agent.add_expert_episodes([episode])
+        try:
+            agent.add_expert_episodes([episode])
+        except ValueError as error:   # nothing of it is left to learn from (all idle, or subsampled away)
+            return f"skipped a live demonstration of {len(episode)} steps: {error}"
         return f"added a live demonstration of {len(episode)} steps"
 
 

@@ -175,7 +175,8 @@ def expert_transitions(episodes: list[Episode], absorbing: bool = True, subsampl
 
     Idle transitions (no action component above ``idle_action``) are dropped first (see
     :func:`drop_idle`) unless ``keep_idle``; the
-    absorbing transitions' weights are multiplied by ``absorbing_weight``.
+    absorbing transitions' weights are multiplied by ``absorbing_weight``. Raises ``ValueError``
+    when no transition is left (a subsampling stride longer than every episode and no absorbing one).
     """
     if not episodes:
         raise ValueError("no expert episodes")
@@ -187,4 +188,9 @@ def expert_transitions(episodes: list[Episode], absorbing: bool = True, subsampl
             wrapped = drop_idle(wrapped, idle_action)
         offset = int(rng.integers(subsampling)) if subsampling > 1 else 0
         parts.append(subsample(wrapped, subsampling, offset))
-    return scale_absorbing_weights(Transitions.concatenate(parts), absorbing_weight)
+    data = Transitions.concatenate(parts)
+    if data.size == 0:
+        steps = sum(len(e) for e in episodes)
+        raise ValueError(f"no demonstration step is left of {len(episodes)} episodes ({steps} steps): subsampling "
+                         f"{subsampling} kept none; use a smaller subsampling or more demonstrations")
+    return scale_absorbing_weights(data, absorbing_weight)

@@ -1,0 +1,342 @@
+"""Which method when: DAC against BC on Kuka-Reach, by demonstration source, count and subsampling.
+
+    source tools/env.sh
+    python benchmarks/bench_which_method.py [--jobs 1]     # every run not yet complete, then the report section
+    python benchmarks/bench_which_method.py --status       # which runs are complete, which remain
+    python benchmarks/bench_which_method.py --report-only  # the report section from the runs so far
+    python benchmarks/bench_which_method.py --sources novice --counts 4 --subsampling 20   # one cell
+
+1. Demonstrations: ``--record`` episodes per source, recorded once into ``<work>/demos/<source>``
+   (layouts ``dac_ros.tasks.demo_seed(0) + k``), through the real nodes:
+
+   * ``novice``, ``practised``: the synthetic 6-DOF operator, with ``tools/demo.py``'s presets
+     (the practised one moves faster, makes no detours and rarely pauses);
+   * ``keyboard``, ``mouse``: ``bench_teleop_demos.py``'s scripted person at ``keyboard_teleop``
+     in a terminal and with ``web_teleop``'s page in headless Chromium;
+   * ``scripted``: the task's scripted expert (action noise 0.1), made by ``dac_train`` itself,
+     a different set per seed, as in ``bench_peers.py``.
+
+   A count of ``N`` takes the first ``N`` successful episodes of the source.
+2. Runs, one process each, ``--jobs`` at a time, resumable (the same command continues an
+   interrupted one): ``dac_train`` for every source x count x subsampling x seed, DAC for
+   ``--steps`` env steps and BC for ``--bc-steps`` gradient steps, evaluated as ``dac_train``
+   does (every 1000 env steps, every 250 before 5000, 50 layouts). DAC learns from teleoperated
+   demonstrations with the settings the README gives for them (``TELEOP_FLAGS``), from the
+   scripted ones with the paper's.
+3. The checkpoint a user would deploy, ``best.pt`` or ``latest.pt`` chosen on 50 validation
+   layouts (``dac_ros.selection``, as ``make demo`` chooses), is then tested on 100 held-out
+   layouts (reset seeds 3,000,000 + i), which chose nothing.
+
+Writes the section ``which_method`` of REPORT.md, ``results/which_method.json`` and a plot.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(ROOT / "tools"))
+from report import markdown_table, write_section  # noqa: E402
+
+TASK = "KukaReach-v0"
+SOURCES = ("novice", "practised", "keyboard", "mouse", "scripted")
+#: DAC's settings for teleoperated demonstrations: the README's, measured in the ``decay`` section.
+TELEOP_FLAGS = ("--absorbing-weight", "4", "--idle-action", "0.05")
+METHODS = ("dac", "bc")
+#: What ``dac_train`` says when subsampling leaves no demonstration step (``expert_transitions``).
+NOTHING_LEFT = "no demonstration step is left"
+PLOT = HERE / "plots" / "which_method.png"
+
+
+# ------------------------------------------------------------------ demonstrations
+def demos_dir(work: Path, source: str) -> Path:
+    return work / "demos" / source
+
+
+def record(work: Path, source: str, episodes: int) -> None:
+    """``episodes`` demonstrations by ``source``, once (``done``, written when finished, holds the session's
+    path relative to ``demos_dir``)."""
+    out = demos_dir(work, source)
+    if source == "scripted" or (out / "done").exists():
+        return
+    if out.exists():   # an interrupted recording: start it again
+        import shutil
+
+        shutil.rmtree(out)
+    print(f"recording {episodes} {source} demonstrations into {out}", flush=True)
+    if source in ("novice", "practised"):
+        import demo
+
+        (out / "logs").mkdir(parents=True)
+        procs = demo.Processes(out / "logs")
+        try:
+            session = demo.record(procs, argparse.Namespace(task=TASK, seed=0, operator=source, demos=episodes), out)
+        finally:
+            procs.stop_all()
+    else:
+        import bench_teleop_demos
+
+        person = argparse.Namespace(demos=episodes, reaction=0.25, key_speed=0.12, key_stop=0.015)
+        session = Path(bench_teleop_demos.record(source, person, out.parent, 0)["session"])
+    (out / "done").write_text(f"{Path(session).resolve().relative_to(out.resolve())}\n")
+
+
+def demo_source(work: Path, source: str) -> str:
+    """What ``dac_train --demo-source`` takes for ``source``: ``scripted``, or its recorded session."""
+    if source == "scripted":
+        return source
+    out = demos_dir(work, source)
+    return str(out / (out / "done").read_text().strip())
+
+
+# ------------------------------------------------------------------ the runs
+def cells(args: argparse.Namespace) -> list[tuple[str, int, int]]:
+    """(source, count, subsampling), in the order they run."""
+    return [(source, count, sub) for source in args.sources for count in args.counts for sub in args.subsampling]
+
+
+def planned(args: argparse.Namespace) -> list[tuple[str, int, int, str, int]]:
+    """Every run: (source, count, subsampling, method, seed)."""
+    return [(*cell, method, seed) for cell in cells(args) for seed in args.seeds for method in METHODS]
+
+
+def run_dir(work: Path, source: str, count: int, sub: int, method: str, seed: int) -> Path:
+    return work / TASK / f"{source}-{count}-sub{sub}" / f"{method}-s{seed}"
+
+
+def budget(args: argparse.Namespace, method: str) -> int:
+    return args.bc_steps if method == "bc" else args.steps
+
+
+def evaluations(path: Path) -> list[dict[str, Any]]:
+    """A run's evaluations, each with ``x`` (env steps; BC: gradient steps)."""
+    from dac_ros.run_dir import Run
+
+    if not (path / "metrics.jsonl").exists():
+        return []
+    return [{"x": e.get("bc_steps", e["env_steps"]), **e} for e in Run(path).evaluations()]
+
+
+def deployed(path: Path) -> dict[str, Any] | None:
+    out = path / "deployed.json"
+    return json.loads(out.read_text()) if out.exists() else None
+
+
+def complete(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> bool:
+    path = run_dir(args.work, *run)
+    test = deployed(path)
+    if test is not None and "nothing_to_learn" in test:
+        return True
+    evals = evaluations(path)
+    return bool(evals) and evals[-1]["x"] >= budget(args, run[3]) and test is not None
+
+
+def command(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> list[str]:
+    source, count, sub, method, seed = run
+    path = run_dir(args.work, *run)
+    if (path / "checkpoints" / "latest.pt").exists():
+        train = [sys.executable, "-m", "dac_ros.train_cli", "--resume", str(path), "--no-progress"]
+    else:
+        train = [sys.executable, "-m", "dac_ros.train_cli", "--task", TASK, "--algo", method, "--seed", str(seed),
+                 "--demo-source", demo_source(args.work, source), "--demos", str(count), "--subsampling", str(sub),
+                 "--steps", str(budget(args, method)), "--run-dir", str(path), "--no-progress"]
+        if method == "dac" and source != "scripted":
+            train += TELEOP_FLAGS
+    return [sys.executable, str(Path(__file__).resolve()), "--deploy", str(path), str(args.validation_episodes),
+            str(args.held_out_episodes), "--", *train]
+
+
+def train_then_deploy(path: Path, train: list[str], validation: int, held_out: int) -> int:
+    """Run a training command; choose the checkpoint to deploy on validation layouts; test it on held-out ones.
+    A run refused because its demonstrations leave nothing to learn from is recorded as such."""
+    trained = subprocess.run(train, stderr=subprocess.PIPE, text=True)
+    sys.stderr.write(trained.stderr)
+    if trained.returncode != 0:
+        refused = [line for line in trained.stderr.splitlines() if NOTHING_LEFT in line]
+        if refused:
+            (path / "deployed.json").write_text(json.dumps({"nothing_to_learn": refused[-1]}, indent=1) + "\n")
+        return 0 if refused else 1
+    from dac_ros.run_dir import Run
+    from dac_ros.selection import choose_checkpoint, score
+    from dac_ros.tasks import HELD_OUT_SEED, make_env
+
+    chosen, candidates = choose_checkpoint(Run(path), lambda: make_env(TASK), validation)
+    test = score(chosen.agent, lambda: make_env(TASK), held_out, HELD_OUT_SEED)
+    row = {"chosen": chosen.name, "steps": chosen.steps, "held_out": test, "held_out_episodes": held_out,
+           "validation": {c.name: c.validation["success_rate"] for c in candidates}}
+    (path / "deployed.json").write_text(json.dumps(row, indent=1) + "\n")
+    print(f"deployed {chosen.line()}; held-out success {test['success_rate']:.2f} on {held_out} layouts", flush=True)
+    return 0
+
+
+def train_all(args: argparse.Namespace) -> None:
+    todo = [run for run in planned(args) if not complete(args, run)]
+    print(f"{len(todo)} runs to go, {args.jobs} at a time", flush=True)
+    running: list[tuple[tuple, subprocess.Popen, float]] = []
+    while todo or running:
+        while todo and len(running) < args.jobs:
+            run = todo.pop(0)
+            path = run_dir(args.work, *run)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            log = open(path.parent / f"{path.name}.log", "a")
+            proc = subprocess.Popen(command(args, run), stdout=log, stderr=subprocess.STDOUT,
+                                    env={**os.environ, "OMP_NUM_THREADS": "1"})
+            running.append((run, proc, time.monotonic()))
+            print(f"  started {path.relative_to(args.work)}", flush=True)
+        time.sleep(5)
+        for item in list(running):
+            run, proc, t0 = item
+            if proc.poll() is None:
+                continue
+            running.remove(item)
+            state = "done" if proc.returncode == 0 else f"FAILED ({proc.returncode}), see its .log"
+            print(f"  {run_dir(args.work, *run).relative_to(args.work)}: {state} in "
+                  f"{(time.monotonic() - t0) / 60:.1f} min", flush=True)
+
+
+# ------------------------------------------------------------------ the report
+def summary(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> dict[str, Any] | None:
+    path = run_dir(args.work, *run)
+    if not complete(args, run):
+        return None
+    test = deployed(path)
+    if "nothing_to_learn" in test:   # no policy at all: a user gets nothing from these demonstrations
+        return {"seed": run[4], "reach_90": None, "best": 0.0, "final": 0.0, "held_out": 0.0, "chosen": None,
+                "nothing_to_learn": test["nothing_to_learn"], "curve": ([], [])}
+    evals = evaluations(path)
+    reach = next((int(e["x"]) for e in evals if e["success_rate"] >= 0.9), None)
+    return {"seed": run[4], "reach_90": reach, "best": max(e["success_rate"] for e in evals),
+            "final": evals[-1]["success_rate"], "held_out": test["held_out"]["success_rate"],
+            "chosen": test["chosen"], "curve": ([e["x"] for e in evals], [e["success_rate"] for e in evals])}
+
+
+def verdict(dac: list[float], bc: list[float]) -> str:
+    """Which method a user should take, from the held-out success of the deployed checkpoints."""
+    if not dac or not bc:
+        return "-"
+    d, b = sorted(dac)[len(dac) // 2], sorted(bc)[len(bc) // 2]
+    if abs(d - b) < 0.05:
+        return "either"
+    return "DAC" if d > b else "BC"
+
+
+def report(args: argparse.Namespace) -> None:
+    from dac_ros.plotting import plot_seed_curves
+
+    fmt = lambda xs: ", ".join("never" if x is None else (f"{x:.2f}" if isinstance(x, float) else str(x))  # noqa: E731
+                               for x in xs)
+
+    def cell_text(runs: list[dict[str, Any]], key: str) -> str:
+        """One figure per seed; ``none left`` where subsampling left no demonstration step to learn from."""
+        return ", ".join("none left" if "nothing_to_learn" in r else fmt([r[key]]) for r in runs) or "-"
+
+    rows, results, missing, curves = [], {}, [], {}
+    for cell in cells(args):
+        source, count, sub = cell
+        per_method = {}
+        for method in METHODS:
+            runs = [summary(args, (*cell, method, seed)) for seed in args.seeds]
+            missing += [f"{source}-{count}-sub{sub} {method} seed {seed}" for seed, r in zip(args.seeds, runs)
+                        if r is None]
+            per_method[method] = [r for r in runs if r is not None]
+        if not any(per_method.values()):
+            continue
+        results[f"{source}-{count}-sub{sub}"] = per_method
+        dac, bc = per_method["dac"], per_method["bc"]
+        rows.append([source, str(count), str(sub), cell_text(dac, "reach_90"), cell_text(dac, "held_out"),
+                     cell_text(bc, "reach_90"), cell_text(bc, "held_out"),
+                     verdict([r["held_out"] for r in dac], [r["held_out"] for r in bc])])
+        if dac and sub == 1 and count == max(args.counts):
+            curves[f"DAC, {count} {source}"] = [r["curve"] for r in dac]
+    if not rows:
+        raise SystemExit("bench_which_method: no complete runs yet")
+    if curves:
+        PLOT.parent.mkdir(exist_ok=True)
+        plot_seed_curves(curves, PLOT, f"{TASK}: DAC by demonstration source (subsampling 1)",
+                         "evaluation success rate", hline=0.9)
+    flags = " ".join(TELEOP_FLAGS)
+    body = (
+        f"Command: `python benchmarks/bench_which_method.py --sources {' '.join(args.sources)} --counts "
+        f"{' '.join(map(str, args.counts))} --subsampling {' '.join(map(str, args.subsampling))} --seeds "
+        f"{' '.join(map(str, args.seeds))} --steps {args.steps} --bc-steps {args.bc_steps}` (one process per run, "
+        f"resumable). Demonstrations: {args.record} recorded per teleoperated source through the real nodes "
+        "(novice and practised: the synthetic 6-DOF operator's presets; keyboard and mouse: a scripted person at "
+        "`keyboard_teleop` and at `web_teleop`'s page), the first N successful ones taken; scripted: the scripted "
+        f"expert (noise 0.1), a set per seed. DAC from teleoperated demonstrations with `{flags}`, from scripted "
+        f"ones with the paper's settings; {args.steps} env steps. BC: {args.bc_steps} gradient steps. Subsampling "
+        "k keeps every k-th demonstration step (random offset per episode; absorbing transitions always). Steps to "
+        "90 %: the first evaluation on 50 layouts at or above 0.9 (DAC: env steps; BC: gradient steps). "
+        f"Held-out: the checkpoint a user would deploy (best or latest, chosen on {args.validation_episodes} "
+        f"validation layouts) on {args.held_out_episodes} held-out layouts. Verdict: the method with the higher "
+        "median held-out success, `either` within 5 points; `none left`: subsampling kept no demonstration step "
+        "(episodes shorter than the stride lose every step but the absorbing one, which BC does not use), so "
+        "there is no policy, counted as 0 held-out success.\n\n"
+        + markdown_table(["source", "demos", "subsampling", "DAC env steps to 90 %", "DAC held-out",
+                          "BC gradient steps to 90 %", "BC held-out", "verdict"], rows)
+        + ("\n\nNot run yet: " + ", ".join(missing) + "." if missing else "")
+        + (f"\n\n![DAC success curves](plots/{PLOT.name})\n" if curves else "\n"))
+    won = sum(r[-1] == "DAC" for r in rows)
+    headline = (f"{len(rows)} cells: DAC ahead in {won}, BC in {sum(r[-1] == 'BC' for r in rows)}, "
+                f"within 5 points in {sum(r[-1] == 'either' for r in rows)}")
+    write_section("which_method", "Kuka-Reach: DAC or BC, by demonstration source, count and subsampling", body,
+                  {"results": results, "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}},
+                  headline=headline)
+    print(body)
+
+
+def status(args: argparse.Namespace) -> None:
+    for run in planned(args):
+        path = run_dir(args.work, *run)
+        evals = evaluations(path)
+        state = "complete" if complete(args, run) else ("partial" if evals else "not started")
+        last = f", at {evals[-1]['x']:,} of {budget(args, run[3]):,}, success {evals[-1]['success_rate']:.2f}" \
+            if evals else ""
+        print(f"{str(path.relative_to(args.work)):<48} {state}{last}")
+
+
+def main() -> int:
+    if "--deploy" in sys.argv:   # one run's process: train, then choose and test the deployed checkpoint
+        i = sys.argv.index("--deploy")
+        return train_then_deploy(Path(sys.argv[i + 1]), sys.argv[sys.argv.index("--") + 1:],
+                                 int(sys.argv[i + 2]), int(sys.argv[i + 3]))
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--sources", nargs="+", choices=SOURCES, default=list(SOURCES))
+    parser.add_argument("--counts", type=int, nargs="+", default=[1, 4, 20])
+    parser.add_argument("--subsampling", type=int, nargs="+", default=[1, 20])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--steps", type=int, default=10_000, help="DAC's env steps")
+    parser.add_argument("--bc-steps", type=int, default=5_000, help="BC's gradient steps")
+    parser.add_argument("--record", type=int, default=20, help="demonstrations recorded per teleoperated source")
+    parser.add_argument("--validation-episodes", type=int, default=50)
+    parser.add_argument("--held-out-episodes", type=int, default=100)
+    parser.add_argument("--jobs", type=int, default=1, help="runs at a time (one core each)")
+    parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench_which_method")
+    parser.add_argument("--status", action="store_true")
+    parser.add_argument("--report-only", action="store_true")
+    args = parser.parse_args()
+    if max(args.counts) > args.record and set(args.sources) - {"scripted"}:
+        parser.error(f"--counts up to {max(args.counts)} needs --record at least that")
+    if args.status:
+        status(args)
+        return 0
+    if not args.report_only:
+        os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(101, 200)))
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        for source in args.sources:
+            record(args.work, source, args.record)
+        train_all(args)
+    report(args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
