@@ -1,33 +1,40 @@
-"""Which method when: DAC against BC on Kuka-Reach, by demonstration source, count and subsampling.
+"""Which method when: DAC against BC by task, demonstration source, count and subsampling.
 
     source tools/env.sh
     python benchmarks/bench_which_method.py [--jobs 1]     # every run not yet complete, then the report section
     python benchmarks/bench_which_method.py --status       # which runs are complete, which remain
     python benchmarks/bench_which_method.py --report-only  # the report section from the runs so far
     python benchmarks/bench_which_method.py --sources novice --counts 4 --subsampling 20   # one cell
+    python benchmarks/bench_which_method.py --task KukaPushNext-v0 --sources novice      # 50 demos, 200k steps
 
-1. Demonstrations: ``--record`` episodes per source, recorded once into ``<work>/demos/<source>``
+Each task has its plan (``PLANS``): Kuka-Reach every source, 1, 4 and 20 demonstrations and
+10k env steps; Kuka-PushNext the synthetic operators' and the scripted expert's 50 demonstrations,
+200k env steps and the settings its report section found (gamma 0.95, layer-normalised critics).
+
+1. Demonstrations: ``--record`` episodes per source, recorded once into ``<work>/demos/<task>/<source>``
    (layouts ``dac_ros.tasks.demo_seed(0) + k``), through the real nodes:
 
    * ``novice``, ``practised``: the synthetic 6-DOF operator, with ``tools/demo.py``'s presets
      (the practised one moves faster, makes no detours and rarely pauses);
-   * ``keyboard``, ``mouse``: ``bench_teleop_demos.py``'s scripted person at ``keyboard_teleop``
-     in a terminal and with ``web_teleop``'s page in headless Chromium;
+   * ``keyboard``, ``mouse`` (Kuka-Reach): ``bench_teleop_demos.py``'s scripted person at
+     ``keyboard_teleop`` in a terminal and with ``web_teleop``'s page in headless Chromium;
    * ``scripted``: the task's scripted expert (action noise 0.1), made by ``dac_train`` itself,
      a different set per seed, as in ``bench_peers.py``.
 
    A count of ``N`` takes the first ``N`` successful episodes of the source.
 2. Runs, one process each, ``--jobs`` at a time, resumable (the same command continues an
    interrupted one): ``dac_train`` for every source x count x subsampling x seed, DAC for
-   ``--steps`` env steps and BC for ``--bc-steps`` gradient steps, evaluated as ``dac_train``
-   does (every 1000 env steps, every 250 before 5000, 50 layouts). DAC learns from teleoperated
+   ``--steps`` env steps and BC for ``--bc-steps`` gradient steps, evaluated on 50 layouts as
+   ``dac_train`` does (Kuka-Reach: every 1000 env steps, every 250 before 5000; Kuka-PushNext:
+   every 10,000). DAC learns from teleoperated
    demonstrations with the settings the README gives for them (``TELEOP_FLAGS``), from the
    scripted ones with the paper's.
 3. The checkpoint a user would deploy, ``best.pt`` or ``latest.pt`` chosen on 50 validation
    layouts (``dac_ros.selection``, as ``make demo`` chooses), is then tested on 100 held-out
    layouts (reset seeds 3,000,000 + i), which chose nothing.
 
-Writes the section ``which_method`` of REPORT.md, ``results/which_method.json`` and a plot.
+Writes a section per task (``which_method_kukareach``, ``which_method_kukapushnext``) of REPORT.md,
+its ``results/<section>.json`` and a plot.
 """
 from __future__ import annotations
 
@@ -39,6 +46,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from dataclasses import dataclass
 from typing import Any
 
 HERE = Path(__file__).resolve().parent
@@ -47,25 +55,50 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT / "tools"))
 from report import markdown_table, write_section  # noqa: E402
 
-TASK = "KukaReach-v0"
 SOURCES = ("novice", "practised", "keyboard", "mouse", "scripted")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A task's defaults: what to record and run, and its ``dac_train`` flags for every run."""
+
+    sources: tuple[str, ...]
+    counts: tuple[int, ...]
+    record: int
+    steps: int
+    threshold: float = 0.9   # the success a run is timed to (the issue's goal for the task)
+    flags: tuple[str, ...] = ()
+
+
+PLANS = {
+    "KukaReach-v0": Plan(SOURCES, (1, 4, 20), record=20, steps=10_000),
+    # The settings of the "DAC and variants on KukaPushNext-v0" section.
+    "KukaPushNext-v0": Plan(("novice", "practised", "scripted"), (50,), record=50, steps=200_000, threshold=0.8,
+                            flags=("--gamma", "0.95", "--critic-layer-norm", "--eval-every", "10000",
+                                   "--dense-eval-until", "0")),
+}
 #: DAC's settings for teleoperated demonstrations: the README's, measured in the ``decay`` section.
 TELEOP_FLAGS = ("--absorbing-weight", "4", "--idle-action", "0.05")
 METHODS = ("dac", "bc")
 #: What ``dac_train`` says when subsampling leaves no demonstration step (``expert_transitions``).
 NOTHING_LEFT = "no demonstration step is left"
-PLOT = HERE / "plots" / "which_method.png"
+def plot_path(task: str) -> Path:
+    return HERE / "plots" / f"which_method_{task.split('-')[0].lower()}.png"
+
+
+def section(task: str) -> str:
+    return f"which_method_{task.split('-')[0].lower()}"
 
 
 # ------------------------------------------------------------------ demonstrations
-def demos_dir(work: Path, source: str) -> Path:
-    return work / "demos" / source
+def demos_dir(work: Path, task: str, source: str) -> Path:
+    return work / "demos" / task / source
 
 
-def record(work: Path, source: str, episodes: int) -> None:
+def record(work: Path, task: str, source: str, episodes: int) -> None:
     """``episodes`` demonstrations by ``source``, once (``done``, written when finished, holds the session's
     path relative to ``demos_dir``)."""
-    out = demos_dir(work, source)
+    out = demos_dir(work, task, source)
     if source == "scripted" or (out / "done").exists():
         return
     if out.exists():   # an interrupted recording: start it again
@@ -79,7 +112,7 @@ def record(work: Path, source: str, episodes: int) -> None:
         (out / "logs").mkdir(parents=True)
         procs = demo.Processes(out / "logs")
         try:
-            session = demo.record(procs, argparse.Namespace(task=TASK, seed=0, operator=source, demos=episodes), out)
+            session = demo.record(procs, argparse.Namespace(task=task, seed=0, operator=source, demos=episodes), out)
         finally:
             procs.stop_all()
     else:
@@ -90,11 +123,11 @@ def record(work: Path, source: str, episodes: int) -> None:
     (out / "done").write_text(f"{Path(session).resolve().relative_to(out.resolve())}\n")
 
 
-def demo_source(work: Path, source: str) -> str:
+def demo_source(work: Path, task: str, source: str) -> str:
     """What ``dac_train --demo-source`` takes for ``source``: ``scripted``, or its recorded session."""
     if source == "scripted":
         return source
-    out = demos_dir(work, source)
+    out = demos_dir(work, task, source)
     return str(out / (out / "done").read_text().strip())
 
 
@@ -109,8 +142,8 @@ def planned(args: argparse.Namespace) -> list[tuple[str, int, int, str, int]]:
     return [(*cell, method, seed) for cell in cells(args) for seed in args.seeds for method in METHODS]
 
 
-def run_dir(work: Path, source: str, count: int, sub: int, method: str, seed: int) -> Path:
-    return work / TASK / f"{source}-{count}-sub{sub}" / f"{method}-s{seed}"
+def run_dir(args: argparse.Namespace, source: str, count: int, sub: int, method: str, seed: int) -> Path:
+    return args.work / args.task / f"{source}-{count}-sub{sub}" / f"{method}-s{seed}"
 
 
 def budget(args: argparse.Namespace, method: str) -> int:
@@ -132,7 +165,7 @@ def deployed(path: Path) -> dict[str, Any] | None:
 
 
 def complete(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> bool:
-    path = run_dir(args.work, *run)
+    path = run_dir(args, *run)
     test = deployed(path)
     if test is not None and "nothing_to_learn" in test:
         return True
@@ -142,20 +175,21 @@ def complete(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> b
 
 def command(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> list[str]:
     source, count, sub, method, seed = run
-    path = run_dir(args.work, *run)
+    path = run_dir(args, *run)
     if (path / "checkpoints" / "latest.pt").exists():
         train = [sys.executable, "-m", "dac_ros.train_cli", "--resume", str(path), "--no-progress"]
     else:
-        train = [sys.executable, "-m", "dac_ros.train_cli", "--task", TASK, "--algo", method, "--seed", str(seed),
-                 "--demo-source", demo_source(args.work, source), "--demos", str(count), "--subsampling", str(sub),
-                 "--steps", str(budget(args, method)), "--run-dir", str(path), "--no-progress"]
+        train = [sys.executable, "-m", "dac_ros.train_cli", "--task", args.task, "--algo", method, "--seed",
+                 str(seed), "--demo-source", demo_source(args.work, args.task, source), "--demos", str(count),
+                 "--subsampling", str(sub), "--steps", str(budget(args, method)), "--run-dir", str(path),
+                 "--no-progress", *PLANS[args.task].flags]
         if method == "dac" and source != "scripted":
             train += TELEOP_FLAGS
-    return [sys.executable, str(Path(__file__).resolve()), "--deploy", str(path), str(args.validation_episodes),
-            str(args.held_out_episodes), "--", *train]
+    return [sys.executable, str(Path(__file__).resolve()), "--deploy", args.task, str(path),
+            str(args.validation_episodes), str(args.held_out_episodes), "--", *train]
 
 
-def train_then_deploy(path: Path, train: list[str], validation: int, held_out: int) -> int:
+def train_then_deploy(task: str, path: Path, train: list[str], validation: int, held_out: int) -> int:
     """Run a training command; choose the checkpoint to deploy on validation layouts; test it on held-out ones.
     A run refused because its demonstrations leave nothing to learn from is recorded as such."""
     trained = subprocess.run(train, stderr=subprocess.PIPE, text=True)
@@ -169,8 +203,8 @@ def train_then_deploy(path: Path, train: list[str], validation: int, held_out: i
     from dac_ros.selection import choose_checkpoint, score
     from dac_ros.tasks import HELD_OUT_SEED, make_env
 
-    chosen, candidates = choose_checkpoint(Run(path), lambda: make_env(TASK), validation)
-    test = score(chosen.agent, lambda: make_env(TASK), held_out, HELD_OUT_SEED)
+    chosen, candidates = choose_checkpoint(Run(path), lambda: make_env(task), validation)
+    test = score(chosen.agent, lambda: make_env(task), held_out, HELD_OUT_SEED)
     row = {"chosen": chosen.name, "steps": chosen.steps, "held_out": test, "held_out_episodes": held_out,
            "validation": {c.name: c.validation["success_rate"] for c in candidates}}
     (path / "deployed.json").write_text(json.dumps(row, indent=1) + "\n")
@@ -185,7 +219,7 @@ def train_all(args: argparse.Namespace) -> None:
     while todo or running:
         while todo and len(running) < args.jobs:
             run = todo.pop(0)
-            path = run_dir(args.work, *run)
+            path = run_dir(args, *run)
             path.parent.mkdir(parents=True, exist_ok=True)
             log = open(path.parent / f"{path.name}.log", "a")
             proc = subprocess.Popen(command(args, run), stdout=log, stderr=subprocess.STDOUT,
@@ -199,13 +233,13 @@ def train_all(args: argparse.Namespace) -> None:
                 continue
             running.remove(item)
             state = "done" if proc.returncode == 0 else f"FAILED ({proc.returncode}), see its .log"
-            print(f"  {run_dir(args.work, *run).relative_to(args.work)}: {state} in "
+            print(f"  {run_dir(args, *run).relative_to(args.work)}: {state} in "
                   f"{(time.monotonic() - t0) / 60:.1f} min", flush=True)
 
 
 # ------------------------------------------------------------------ the report
 def summary(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> dict[str, Any] | None:
-    path = run_dir(args.work, *run)
+    path = run_dir(args, *run)
     if not complete(args, run):
         return None
     test = deployed(path)
@@ -213,7 +247,7 @@ def summary(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> di
         return {"seed": run[4], "reach_90": None, "best": 0.0, "final": 0.0, "held_out": 0.0, "chosen": None,
                 "nothing_to_learn": test["nothing_to_learn"], "curve": ([], [])}
     evals = evaluations(path)
-    reach = next((int(e["x"]) for e in evals if e["success_rate"] >= 0.9), None)
+    reach = next((int(e["x"]) for e in evals if e["success_rate"] >= PLANS[args.task].threshold), None)
     return {"seed": run[4], "reach_90": reach, "best": max(e["success_rate"] for e in evals),
             "final": evals[-1]["success_rate"], "held_out": test["held_out"]["success_rate"],
             "chosen": test["chosen"], "curve": ([e["x"] for e in evals], [e["success_rate"] for e in evals])}
@@ -260,42 +294,47 @@ def report(args: argparse.Namespace) -> None:
     if not rows:
         raise SystemExit("bench_which_method: no complete runs yet")
     if curves:
-        PLOT.parent.mkdir(exist_ok=True)
-        plot_seed_curves(curves, PLOT, f"{TASK}: DAC by demonstration source (subsampling 1)",
+        plot_path(args.task).parent.mkdir(exist_ok=True)
+        plot_seed_curves(curves, plot_path(args.task), f"{args.task}: DAC by demonstration source (subsampling 1)",
                          "evaluation success rate", hline=0.9)
     flags = " ".join(TELEOP_FLAGS)
+    pct = f"{PLANS[args.task].threshold:.0%}".replace("%", " %")
+    task_flags = (f"Every run of this task with `{' '.join(PLANS[args.task].flags)}`. "
+                  if PLANS[args.task].flags else "")
     body = (
-        f"Command: `python benchmarks/bench_which_method.py --sources {' '.join(args.sources)} --counts "
-        f"{' '.join(map(str, args.counts))} --subsampling {' '.join(map(str, args.subsampling))} --seeds "
+        f"Command: `python benchmarks/bench_which_method.py --task {args.task} --sources {' '.join(args.sources)} "
+        f"--counts {' '.join(map(str, args.counts))} --subsampling {' '.join(map(str, args.subsampling))} --seeds "
         f"{' '.join(map(str, args.seeds))} --steps {args.steps} --bc-steps {args.bc_steps}` (one process per run, "
-        f"resumable). Demonstrations: {args.record} recorded per teleoperated source through the real nodes "
+        f"resumable). {task_flags}Demonstrations: {args.record} recorded per teleoperated source through the real "
+        "nodes "
         "(novice and practised: the synthetic 6-DOF operator's presets; keyboard and mouse: a scripted person at "
         "`keyboard_teleop` and at `web_teleop`'s page), the first N successful ones taken; scripted: the scripted "
         f"expert (noise 0.1), a set per seed. DAC from teleoperated demonstrations with `{flags}`, from scripted "
         f"ones with the paper's settings; {args.steps} env steps. BC: {args.bc_steps} gradient steps. Subsampling "
         "k keeps every k-th demonstration step (random offset per episode; absorbing transitions always). Steps to "
-        "90 %: the first evaluation on 50 layouts at or above 0.9 (DAC: env steps; BC: gradient steps). "
+        f"{pct}: the first evaluation on 50 layouts at or above {PLANS[args.task].threshold} (DAC: env steps; BC: "
+        "gradient steps). "
         f"Held-out: the checkpoint a user would deploy (best or latest, chosen on {args.validation_episodes} "
         f"validation layouts) on {args.held_out_episodes} held-out layouts. Verdict: the method with the higher "
         "median held-out success, `either` within 5 points; `none left`: subsampling kept no demonstration step "
         "(episodes shorter than the stride lose every step but the absorbing one, which BC does not use), so "
         "there is no policy, counted as 0 held-out success.\n\n"
-        + markdown_table(["source", "demos", "subsampling", "DAC env steps to 90 %", "DAC held-out",
-                          "BC gradient steps to 90 %", "BC held-out", "verdict"], rows)
+        + markdown_table(["source", "demos", "subsampling", f"DAC env steps to {pct}", "DAC held-out",
+                          f"BC gradient steps to {pct}", "BC held-out", "verdict"], rows)
         + ("\n\nNot run yet: " + ", ".join(missing) + "." if missing else "")
-        + (f"\n\n![DAC success curves](plots/{PLOT.name})\n" if curves else "\n"))
+        + (f"\n\n![DAC success curves](plots/{plot_path(args.task).name})\n" if curves else "\n"))
     won = sum(r[-1] == "DAC" for r in rows)
     headline = (f"{len(rows)} cells: DAC ahead in {won}, BC in {sum(r[-1] == 'BC' for r in rows)}, "
                 f"within 5 points in {sum(r[-1] == 'either' for r in rows)}")
-    write_section("which_method", "Kuka-Reach: DAC or BC, by demonstration source, count and subsampling", body,
-                  {"results": results, "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}},
-                  headline=headline)
+    settings = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
+    write_section(section(args.task), f"{args.task}: DAC or BC, by demonstration source, count and subsampling",
+                  body, {"results": results, "args": settings}, headline=headline)
     print(body)
 
 
 def status(args: argparse.Namespace) -> None:
     for run in planned(args):
-        path = run_dir(args.work, *run)
+        path = run_dir(args, *run)
         evals = evaluations(path)
         state = "complete" if complete(args, run) else ("partial" if evals else "not started")
         last = f", at {evals[-1]['x']:,} of {budget(args, run[3]):,}, success {evals[-1]['success_rate']:.2f}" \
@@ -306,16 +345,18 @@ def status(args: argparse.Namespace) -> None:
 def main() -> int:
     if "--deploy" in sys.argv:   # one run's process: train, then choose and test the deployed checkpoint
         i = sys.argv.index("--deploy")
-        return train_then_deploy(Path(sys.argv[i + 1]), sys.argv[sys.argv.index("--") + 1:],
-                                 int(sys.argv[i + 2]), int(sys.argv[i + 3]))
+        return train_then_deploy(sys.argv[i + 1], Path(sys.argv[i + 2]), sys.argv[sys.argv.index("--") + 1:],
+                                 int(sys.argv[i + 3]), int(sys.argv[i + 4]))
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--sources", nargs="+", choices=SOURCES, default=list(SOURCES))
-    parser.add_argument("--counts", type=int, nargs="+", default=[1, 4, 20])
+    parser.add_argument("--task", choices=sorted(PLANS), default="KukaReach-v0")
+    parser.add_argument("--sources", nargs="+", choices=SOURCES, help="default: the task's plan")
+    parser.add_argument("--counts", type=int, nargs="+", help="demonstrations per run; default: the task's plan")
     parser.add_argument("--subsampling", type=int, nargs="+", default=[1, 20])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--steps", type=int, default=10_000, help="DAC's env steps")
+    parser.add_argument("--steps", type=int, help="DAC's env steps; default: the task's plan")
     parser.add_argument("--bc-steps", type=int, default=5_000, help="BC's gradient steps")
-    parser.add_argument("--record", type=int, default=20, help="demonstrations recorded per teleoperated source")
+    parser.add_argument("--record", type=int, help="demonstrations recorded per teleoperated source; default: the "
+                                                   "task's plan")
     parser.add_argument("--validation-episodes", type=int, default=50)
     parser.add_argument("--held-out-episodes", type=int, default=100)
     parser.add_argument("--jobs", type=int, default=1, help="runs at a time (one core each)")
@@ -323,6 +364,13 @@ def main() -> int:
     parser.add_argument("--status", action="store_true")
     parser.add_argument("--report-only", action="store_true")
     args = parser.parse_args()
+    plan = PLANS[args.task]
+    args.sources = args.sources or list(plan.sources)
+    args.counts = args.counts or list(plan.counts)
+    args.steps = args.steps or plan.steps
+    args.record = args.record or plan.record
+    if args.task != "KukaReach-v0" and {"keyboard", "mouse"} & set(args.sources):
+        parser.error("the keyboard and mouse person solves Kuka-Reach only")
     if max(args.counts) > args.record and set(args.sources) - {"scripted"}:
         parser.error(f"--counts up to {max(args.counts)} needs --record at least that")
     if args.status:
@@ -332,7 +380,7 @@ def main() -> int:
         os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(101, 200)))
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         for source in args.sources:
-            record(args.work, source, args.record)
+            record(args.work, args.task, source, args.record)
         train_all(args)
     report(args)
     return 0
