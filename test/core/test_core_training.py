@@ -169,6 +169,28 @@ def test_trainer_flags_reach_the_agent_config():
     assert td3["gamma"] == 0.95 and td3["critic_layer_norm"] is True
 
 
+def test_any_agent_setting_can_be_set_by_its_learner_parameter_name(tmp_path, capsys):
+    from dac_ros.train_cli import build_parser, resolve_settings
+
+    def agent(*flags):
+        return resolve_settings(build_parser().parse_args(["--task", "point-reach", *flags]))["agent"]
+
+    a = agent("--set", "agent.td3.actor_warmup_updates=250", "--set", "agent.td3.actor_hidden=[64, 32]",
+              "--set", "agent.device=cpu", "--gamma", "0.9", "--set", "agent.td3.gamma=0.97")
+    assert a["td3"]["actor_warmup_updates"] == 250 and tuple(a["td3"]["actor_hidden"]) == (64, 32)
+    assert a["td3"]["critic_hidden"] == agent()["td3"]["critic_hidden"]     # the rest as without --set
+    assert a["td3"]["gamma"] == 0.97                                        # --set comes after the flags
+    assert a["device"] == "cpu"
+    for bad, says in [("agent.td3.actor_warmup=3", "expected agent.NAME=VALUE"),
+                      ("agent.reward=gail", "expected agent.NAME=VALUE"),        # --algo picks the reward
+                      ("agent.td3.actor_warmup_updates=-1", "must be >= 0"),
+                      ("agent.td3.actor_warmup_updates=abc", "must be of type int")]:
+        assert main(["--task", "point-reach", "--set", bad, "--run-dir", str(tmp_path / "r"), "--no-progress"]) == 1
+        err = capsys.readouterr().err.strip()
+        assert says in err and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "r").exists()
+
+
 def test_an_impossible_success_target_is_one_line_and_exit_1(tmp_path, capsys):
     assert main(["--task", "point-reach", "--stop-at-success", "1.5", "--run-dir", str(tmp_path / "r"),
                  "--no-progress"]) == 1

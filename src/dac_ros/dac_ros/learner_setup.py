@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from dac_ros.core.config import AgentConfig, variant
+from dac_ros.core.config import VARIANT_FIELDS, AgentConfig, variant
 from dac_ros.core.training import LoopConfig
 from dac_ros.learner import LearnerSettings, OnlineConfig, OnlineLearner
 from dac_ros.liveness import LivenessConfig
@@ -172,7 +172,7 @@ class LiveDemonstrations:
 AGENT_DEFAULTS = AgentConfig(subsampling=1)
 LOOP_DEFAULTS = LoopConfig()
 #: The fields of AGENT_DEFAULTS that are no parameter (``algo`` picks them) and of LOOP_DEFAULTS (seeded).
-AGENT_FROM_ALGO = ("reward", "absorbing", "discriminator.kind")
+AGENT_FROM_ALGO = VARIANT_FIELDS
 LOOP_FROM_SEED = ("train_seed",)
 
 

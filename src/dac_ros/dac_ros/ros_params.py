@@ -45,11 +45,13 @@ def declare_all(node, params: Sequence[Param]) -> dict[str, Any]:
             value = node.declare_parameter(param.name, param.default, descriptor).value
         except InvalidParameterTypeException as error:
             raise ParameterError(f"parameter {param.name}: {error}") from None
-        values[param.name] = _checked(param, value)
+        values[param.name] = checked(param, value)
     return values
 
 
-def _checked(param: Param, value: Any) -> Any:
+def checked(param: Param, value: Any) -> Any:
+    """``value`` for ``param``, of its default's type (integers accepted for floats); raises
+    :class:`ParameterError` naming the parameter when the type or its check says no."""
     if isinstance(param.default, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParameterError(f"parameter {param.name} must be a number, not {value!r}")

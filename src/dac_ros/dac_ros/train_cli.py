@@ -84,6 +84,11 @@ def build_parser() -> argparse.ArgumentParser:
     algo.add_argument("--gradient-penalty", type=float, default=disc.gradient_penalty,
                       help="gradient-penalty weight lambda")
     algo.add_argument("--hidden", default=",".join(map(str, td3.actor_hidden)), help="actor and critic hidden sizes, comma separated")
+    algo.add_argument("--set", action="append", default=[], metavar="agent.NAME=VALUE",
+                      help="any agent setting by its dac_learner parameter name, its value as JSON (or a bare "
+                           "string): e.g. --set agent.td3.actor_warmup_updates=250 --set agent.td3.actor_hidden="
+                           "[256,256]; the README's dac_learner table lists every one. Applied after the flags "
+                           "above; repeatable")
 
     run = p.add_argument_group("run")
     run.add_argument("--steps", type=int, default=None,
@@ -113,6 +118,7 @@ def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
     """The run's settings as plain JSON (what config.json stores)."""
     from dac_ros.core.config import VARIANTS, AgentConfig, BCConfig, DiscriminatorConfig, TD3Config, variant
     from dac_ros.core.training import LoopConfig
+    from dac_ros.ros_params import dataclass_from_params
 
     hidden = tuple(int(h) for h in args.hidden.split(","))
     subsampling = args.subsampling
@@ -129,6 +135,8 @@ def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
         "checkpoint_every": args.checkpoint_every,
     }
     if args.algo == "bc":
+        if args.set:
+            raise ValueError(f"--set {args.set[0]}: bc has no agent settings")
         settings["bc"] = BCConfig(hidden=hidden, normalize_observations=args.normalize_obs).__dict__
     else:
         assert args.algo in VARIANTS
@@ -141,8 +149,30 @@ def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
                            discriminator=DiscriminatorConfig(
                                hidden=tuple(int(h) for h in args.disc_hidden.split(",")), lr=args.disc_lr,
                                gradient_penalty=args.gradient_penalty))
+        base = dataclass_from_params(base, "agent", agent_overrides(args.set))
         settings["agent"] = variant(args.algo, base).to_dict()
     return settings
+
+
+def agent_overrides(items: list[str]) -> dict[str, Any]:
+    """``--set agent.NAME=VALUE`` items as ``{name: value}``, each checked as the node checks its parameter;
+    raises ValueError naming a bad one."""
+    from dac_ros.core.config import VARIANT_FIELDS, AgentConfig
+    from dac_ros.ros_params import checked, dataclass_params
+
+    known = {p.name: p for p in dataclass_params("agent", AgentConfig(), skip=VARIANT_FIELDS)}
+    values: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or name not in known:
+            raise ValueError(f"--set {item}: expected agent.NAME=VALUE with NAME one of the dac_learner agent "
+                             f"parameters ({', '.join(sorted(known))}); --algo sets the reward and absorbing states")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text   # a bare string: --set agent.device=cpu
+        values[name] = checked(known[name], value)
+    return values
 
 
 # ------------------------------------------------------------------- the run

@@ -151,6 +151,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "fixed-logd": dict(reward="logd", absorbing=False, disc="fixed"),
     "td3": dict(reward="env", absorbing=False, disc="mlp"),
 }
+#: The settings a variant fixes (dotted names of AgentConfig fields): not settable on their own.
+VARIANT_FIELDS = ("reward", "absorbing", "discriminator.kind")
 VARIANT_HELP: dict[str, str] = {
     "dac": "DAC: log D - log(1 - D) with learned absorbing states",
     "dac-noabs": "the DAC reward without absorbing states",
