@@ -20,9 +20,7 @@ from __future__ import annotations
 import argparse
 import os
 import random
-import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +31,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT / "tools"))
 from report import markdown_table, write_section  # noqa: E402
+from run_pool import run_all  # noqa: E402
 
 TASK = "KukaReach-v0"
 #: The idle threshold of the last variant (``--idle-action``), also in the demonstrations' note.
@@ -87,26 +86,9 @@ def command(args: argparse.Namespace, session: Path, variant: str, seed: int) ->
 
 
 def train_all(args: argparse.Namespace, session: Path) -> None:
-    todo = [(v, s) for v in args.variants for s in args.seeds
-            if not finished(args.work / f"{v}-s{s}", args.steps)]
-    print(f"training: {len(todo)} runs to go, {args.jobs} at a time", flush=True)
-    running: list[tuple[str, int, subprocess.Popen, float]] = []
-    while todo or running:
-        while todo and len(running) < args.jobs:
-            variant, seed = todo.pop(0)
-            log = open(args.work / f"{variant}-s{seed}.log", "a")
-            proc = subprocess.Popen(command(args, session, variant, seed), stdout=log, stderr=subprocess.STDOUT,
-                                    env={**os.environ, "OMP_NUM_THREADS": "1"})
-            running.append((variant, seed, proc, time.monotonic()))
-            print(f"  started {variant} seed {seed}", flush=True)
-        time.sleep(5)
-        for item in list(running):
-            variant, seed, proc, started = item
-            if proc.poll() is None:
-                continue
-            running.remove(item)
-            state = "done" if proc.returncode == 0 else f"FAILED ({proc.returncode})"
-            print(f"  {variant} seed {seed}: {state} in {(time.monotonic() - started) / 60:.1f} min", flush=True)
+    run_all([(f"{v}-s{s}", command(args, session, v, s), args.work / f"{v}-s{s}.log")
+             for v in args.variants for s in args.seeds if not finished(args.work / f"{v}-s{s}", args.steps)],
+            args.jobs)
 
 
 def summarise(run_dir: Path) -> dict[str, Any] | None:

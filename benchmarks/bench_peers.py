@@ -34,10 +34,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +43,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 from report import markdown_table, write_section  # noqa: E402
+from run_pool import RunPool  # noqa: E402
 
 TASK = "KukaReach-v0"
 IMITATION_PYTHON = ROOT / ".venv-imitation" / "bin" / "python"
@@ -145,14 +144,11 @@ def train_then_test(path: Path, train: list[str], episodes: int) -> int:
     """Run a project training command, then test its final policy on held-out layouts."""
     if subprocess.call(train) != 0:
         return 1
-    from dac_ros.core.agent import DACAgent
-    from dac_ros.core.bc import BCAgent
     from dac_ros.run_dir import Run, load_checkpoint
-    from dac_ros.selection import score
+    from dac_ros.selection import load_agent, score
     from dac_ros.tasks import HELD_OUT_SEED, make_env
 
-    state = load_checkpoint(Run(path).latest)
-    agent = BCAgent.from_state_dict(state) if state.get("kind") == "bc" else DACAgent.from_state_dict(state)
+    agent = load_agent(load_checkpoint(Run(path).latest))
     row = {"episodes": episodes, "seed": HELD_OUT_SEED, **score(agent, lambda: make_env(TASK), episodes, HELD_OUT_SEED)}
     (path / "held_out.json").write_text(json.dumps(row, indent=1) + "\n")
     print(f"held-out success {row['success_rate']:.2f} on {episodes} layouts", flush=True)
@@ -183,34 +179,22 @@ def planned(args: argparse.Namespace) -> list[tuple[str, int, str]]:
 
 
 def train_all(args: argparse.Namespace) -> None:
-    running: list[tuple[tuple[str, int, str], subprocess.Popen, float]] = []
-    started: set[tuple[str, int, str]] = set()
+    """Every run not yet complete, ``--jobs`` at a time; planned again whenever one ends, since the
+    library's later seeds wait on the tuning runs that choose their settings."""
+    pool, started = RunPool(args.jobs), set()
     while True:
         todo = [r for r in planned(args) if r[2] != "?" and r not in started and not complete(args, *r)]
         waiting = [r for r in planned(args) if r[2] == "?"]
-        if not todo and not running and not waiting:
+        if not todo and not pool.running and not waiting:
             return
-        while todo and len(running) < args.jobs:
+        while todo and not pool.full:
             run = todo.pop(0)
-            method, seed, tag = run
-            path = run_dir(args.work, method, seed, tag)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            log = open(path.parent / f"{path.name}.log", "a")
-            proc = subprocess.Popen(command(args, method, seed, tag), stdout=log, stderr=subprocess.STDOUT,
-                                    env={**os.environ, "OMP_NUM_THREADS": "1", "TQDM_DISABLE": "1"})
-            running.append((run, proc, time.monotonic()))
+            path = run_dir(args.work, *run)
+            pool.start(path.name, command(args, *run), path.parent / f"{path.name}.log")
             started.add(run)
-            print(f"  started {path.name}", flush=True)
-        if not running:
+        if not pool.running:
             raise SystemExit(f"bench_peers: {len(waiting)} runs wait on tuning runs that did not complete")
-        time.sleep(5)
-        for item in list(running):
-            run, proc, t0 = item
-            if proc.poll() is None:
-                continue
-            running.remove(item)
-            state = "done" if proc.returncode == 0 else f"FAILED ({proc.returncode}), see its .log"
-            print(f"  {run_dir(args.work, *run).name}: {state} in {(time.monotonic() - t0) / 60:.1f} min", flush=True)
+        pool.wait()
 
 
 # ------------------------------------------------------------------ the report

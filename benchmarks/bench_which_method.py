@@ -44,7 +44,6 @@ import os
 import random
 import subprocess
 import sys
-import time
 from pathlib import Path
 from dataclasses import dataclass
 from typing import Any
@@ -54,6 +53,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT / "tools"))
 from report import markdown_table, write_section  # noqa: E402
+from run_pool import run_all  # noqa: E402
 
 SOURCES = ("novice", "practised", "keyboard", "mouse", "scripted")
 
@@ -213,28 +213,8 @@ def train_then_deploy(task: str, path: Path, train: list[str], validation: int, 
 
 
 def train_all(args: argparse.Namespace) -> None:
-    todo = [run for run in planned(args) if not complete(args, run)]
-    print(f"{len(todo)} runs to go, {args.jobs} at a time", flush=True)
-    running: list[tuple[tuple, subprocess.Popen, float]] = []
-    while todo or running:
-        while todo and len(running) < args.jobs:
-            run = todo.pop(0)
-            path = run_dir(args, *run)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            log = open(path.parent / f"{path.name}.log", "a")
-            proc = subprocess.Popen(command(args, run), stdout=log, stderr=subprocess.STDOUT,
-                                    env={**os.environ, "OMP_NUM_THREADS": "1"})
-            running.append((run, proc, time.monotonic()))
-            print(f"  started {path.relative_to(args.work)}", flush=True)
-        time.sleep(5)
-        for item in list(running):
-            run, proc, t0 = item
-            if proc.poll() is None:
-                continue
-            running.remove(item)
-            state = "done" if proc.returncode == 0 else f"FAILED ({proc.returncode}), see its .log"
-            print(f"  {run_dir(args, *run).relative_to(args.work)}: {state} in "
-                  f"{(time.monotonic() - t0) / 60:.1f} min", flush=True)
+    run_all([(str(run_dir(args, *run).relative_to(args.work)), command(args, run),
+              run_dir(args, *run).with_suffix(".log")) for run in planned(args) if not complete(args, run)], args.jobs)
 
 
 # ------------------------------------------------------------------ the report
