@@ -34,7 +34,7 @@ from report import markdown_table, write_section  # noqa: E402
 from run_pool import run_all  # noqa: E402
 
 TASK = "KukaReach-v0"
-#: The idle threshold of the last variant (``--idle-action``), also in the demonstrations' note.
+#: The idle threshold of the last variants (``--idle-action``), also in the demonstrations' note.
 HESITATION = 0.05
 #: Variant name -> (dac_train flags, what it is).
 VARIANTS = {
@@ -43,6 +43,10 @@ VARIANTS = {
     f"absorbing-weight-4-idle-{HESITATION}": (["--absorbing-weight", "4", "--idle-action", str(HESITATION)],
                                               f"weighted 4, and steps with no action component above {HESITATION} "
                                               "dropped as idle (hesitations)"),
+    f"absorbing-weight-4-idle-{HESITATION}-gp-1": (["--absorbing-weight", "4", "--idle-action", str(HESITATION),
+                                                    "--gradient-penalty", "1"],
+                                                   "as the last, and the discriminator's gradient penalty 1 "
+                                                   "instead of the paper's 10 (a sharper reward)"),
 }
 PLOT = HERE / "plots" / "decay.png"
 PLOT_ABSORBING = HERE / "plots" / "decay_absorbing.png"
@@ -150,7 +154,7 @@ def report(args: argparse.Namespace, runs: dict[str, dict[int, dict[str, Any]]],
     seeds = " ".join(map(str, args.seeds))
     body = (
         f"Command: `python benchmarks/bench_decay.py --seeds {seeds} --steps {args.steps} --demos {args.demos}` "
-        f"(one `dac_train` process per run, two at a time, one torch thread each; resumable). "
+        f"(one `dac_train` process per run, `--jobs` at a time, one torch thread each; resumable). "
         f"{demo_note} Every run: DAC, the paper's settings except the variant's, {args.steps} env steps, "
         f"evaluated every {args.eval_every} env steps on {args.eval_episodes} noise-free episodes of the 50-step task. "
         f"*at 3x*: the first evaluation at or after 3 times the steps to 90 %. *holds*: success there and at the "
