@@ -192,11 +192,16 @@ def command(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> li
 def train_then_deploy(task: str, path: Path, train: list[str], validation: int, held_out: int) -> int:
     """Run a training command; choose the checkpoint to deploy on validation layouts; test it on held-out ones.
     A run refused because its demonstrations leave nothing to learn from is recorded as such."""
-    trained = subprocess.run(train, stderr=subprocess.PIPE, text=True)
-    sys.stderr.write(trained.stderr)
+    refused = []
+    with subprocess.Popen(train, stderr=subprocess.PIPE, text=True) as trained:   # its lines reach the log as they come
+        for line in trained.stderr:
+            sys.stderr.write(line)
+            sys.stderr.flush()
+            if NOTHING_LEFT in line:
+                refused.append(line.strip())
     if trained.returncode != 0:
-        refused = [line for line in trained.stderr.splitlines() if NOTHING_LEFT in line]
-        if refused:
+        if refused:   # dac_train made no run directory: this file is all the run leaves
+            path.mkdir(parents=True, exist_ok=True)
             (path / "deployed.json").write_text(json.dumps({"nothing_to_learn": refused[-1]}, indent=1) + "\n")
         return 0 if refused else 1
     from dac_ros.run_dir import Run
