@@ -264,8 +264,10 @@ def report(args: argparse.Namespace) -> None:
         per_method = {}
         for method in METHODS:
             runs = [summary(args, (*cell, method, seed)) for seed in args.seeds]
-            missing += [f"{source}-{count}-sub{sub} {method} seed {seed}" for seed, r in zip(args.seeds, runs)
-                        if r is None]
+            absent = [str(seed) for seed, r in zip(args.seeds, runs) if r is None]
+            if absent:
+                missing.append(f"{source}-{count}-sub{sub} {method} seed{'s' if len(absent) > 1 else ''} "
+                               + ", ".join(absent))
             per_method[method] = [r for r in runs if r is not None]
         if not any(per_method.values()):
             continue
@@ -306,7 +308,7 @@ def report(args: argparse.Namespace) -> None:
         "there is no policy, counted as 0 held-out success.\n\n"
         + markdown_table(["source", "demos", "subsampling", f"DAC env steps to {pct}", "DAC held-out",
                           f"BC gradient steps to {pct}", "BC held-out", "verdict"], rows)
-        + ("\n\nNot run yet: " + ", ".join(missing) + "." if missing else "")
+        + ("\n\nNot run yet: " + "; ".join(missing) + "." if missing else "")
         + (f"\n\n![DAC success curves](plots/{plot_path(args.task).name})\n" if curves else "\n"))
     won = sum(r[-1] == "DAC" for r in rows)
     headline = (f"{len(rows)} cells: DAC ahead in {won}, BC in {sum(r[-1] == 'BC' for r in rows)}, "
