@@ -285,6 +285,7 @@ def report(args: argparse.Namespace) -> None:
         plot_seed_curves(curves, plot_path(args.task), f"{args.task}: DAC by demonstration source (subsampling 1)",
                          "evaluation success rate", hline=0.9)
     flags = " ".join(TELEOP_FLAGS)
+    tally = {v: sum(r[-1] == v for r in rows) for v in ("DAC", "BC", "either")}
     pct = f"{PLANS[args.task].threshold:.0%}".replace("%", " %")
     task_flags = (f"Every run of this task with `{' '.join(PLANS[args.task].flags)}`. "
                   if PLANS[args.task].flags else "")
@@ -306,13 +307,13 @@ def report(args: argparse.Namespace) -> None:
         "median held-out success, `either` within 5 points; `none left`: subsampling kept no demonstration step "
         "(episodes shorter than the stride lose every step but the absorbing one, which BC does not use), so "
         "there is no policy, counted as 0 held-out success.\n\n"
+        f"Of the {len(rows)} cells with runs, DAC is ahead in {tally['DAC']}, BC in {tally['BC']}, and the two are "
+        f"within 5 points in {tally['either']}.\n\n"
         + markdown_table(["source", "demos", "subsampling", f"DAC env steps to {pct}", "DAC held-out",
                           f"BC gradient steps to {pct}", "BC held-out", "verdict"], rows)
         + ("\n\nNot run yet: " + "; ".join(missing) + "." if missing else "")
         + (f"\n\n![DAC success curves](plots/{plot_path(args.task).name})\n" if curves else "\n"))
-    won = sum(r[-1] == "DAC" for r in rows)
-    headline = (f"{len(rows)} cells: DAC ahead in {won}, BC in {sum(r[-1] == 'BC' for r in rows)}, "
-                f"within 5 points in {sum(r[-1] == 'either' for r in rows)}")
+    headline = f"{len(rows)} cells: DAC ahead in {tally['DAC']}, BC in {tally['BC']}, within 5 points in {tally['either']}"
     settings = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
     write_section(section(args.task), f"{args.task}: DAC or BC, by demonstration source, count and subsampling",
                   body, {"results": results, "args": settings}, headline=headline)
