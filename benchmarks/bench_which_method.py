@@ -313,7 +313,8 @@ def report(args: argparse.Namespace) -> None:
                           f"BC gradient steps to {pct}", "BC held-out", "verdict"], rows)
         + ("\n\nNot run yet: " + "; ".join(missing) + "." if missing else "")
         + (f"\n\n![DAC success curves](plots/{plot_path(args.task).name})\n" if curves else "\n"))
-    headline = f"{len(rows)} cells: DAC ahead in {tally['DAC']}, BC in {tally['BC']}, within 5 points in {tally['either']}"
+    headline = (f"{len(rows)} cells: DAC ahead in {tally['DAC']}, BC in {tally['BC']}, within 5 points in "
+                f"{tally['either']}")
     settings = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
     write_section(section(args.task), f"{args.task}: DAC or BC, by demonstration source, count and subsampling",
                   body, {"results": results, "args": settings}, headline=headline)
