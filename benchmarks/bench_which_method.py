@@ -53,6 +53,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT / "tools"))
 from report import markdown_table, write_section  # noqa: E402
+from bench_peers import evaluations, first_reaching  # noqa: E402
 from run_pool import run_all  # noqa: E402
 
 SOURCES = ("novice", "practised", "keyboard", "mouse", "scripted")
@@ -150,27 +151,23 @@ def budget(args: argparse.Namespace, method: str) -> int:
     return args.bc_steps if method == "bc" else args.steps
 
 
-def evaluations(path: Path) -> list[dict[str, Any]]:
-    """A run's evaluations, each with ``x`` (env steps; BC: gradient steps)."""
-    from dac_ros.run_dir import Run
-
-    if not (path / "metrics.jsonl").exists():
-        return []
-    return [{"x": e.get("bc_steps", e["env_steps"]), **e} for e in Run(path).evaluations()]
-
-
 def deployed(path: Path) -> dict[str, Any] | None:
     out = path / "deployed.json"
     return json.loads(out.read_text()) if out.exists() else None
 
 
-def complete(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> bool:
+def progress(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> tuple[list, dict | None, bool]:
+    """A run's evaluations, its deployment record and whether it is complete, read once."""
     path = run_dir(args, *run)
     test = deployed(path)
     if test is not None and "nothing_to_learn" in test:
-        return True
+        return [], test, True
     evals = evaluations(path)
-    return bool(evals) and evals[-1]["x"] >= budget(args, run[3]) and test is not None
+    return evals, test, bool(evals) and evals[-1]["x"] >= budget(args, run[3]) and test is not None
+
+
+def complete(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> bool:
+    return progress(args, run)[2]
 
 
 def command(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> list[str]:
@@ -224,18 +221,16 @@ def train_all(args: argparse.Namespace) -> None:
 
 # ------------------------------------------------------------------ the report
 def summary(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> dict[str, Any] | None:
-    path = run_dir(args, *run)
-    if not complete(args, run):
+    evals, test, done = progress(args, run)
+    if not done:
         return None
-    test = deployed(path)
     if "nothing_to_learn" in test:   # no policy at all: a user gets nothing from these demonstrations
         return {"seed": run[4], "reach_90": None, "best": 0.0, "final": 0.0, "held_out": 0.0, "chosen": None,
                 "nothing_to_learn": test["nothing_to_learn"], "curve": ([], [])}
-    evals = evaluations(path)
-    reach = next((int(e["x"]) for e in evals if e["success_rate"] >= PLANS[args.task].threshold), None)
-    return {"seed": run[4], "reach_90": reach, "best": max(e["success_rate"] for e in evals),
-            "final": evals[-1]["success_rate"], "held_out": test["held_out"]["success_rate"],
-            "chosen": test["chosen"], "curve": ([e["x"] for e in evals], [e["success_rate"] for e in evals])}
+    return {"seed": run[4], "reach_90": first_reaching(evals, PLANS[args.task].threshold),
+            "best": max(e["success_rate"] for e in evals), "final": evals[-1]["success_rate"],
+            "held_out": test["held_out"]["success_rate"], "chosen": test["chosen"],
+            "curve": ([e["x"] for e in evals], [e["success_rate"] for e in evals])}
 
 
 def verdict(dac: list[float], bc: list[float]) -> str:
@@ -324,8 +319,8 @@ def report(args: argparse.Namespace) -> None:
 def status(args: argparse.Namespace) -> None:
     for run in planned(args):
         path = run_dir(args, *run)
-        evals = evaluations(path)
-        state = "complete" if complete(args, run) else ("partial" if evals else "not started")
+        evals, _, done = progress(args, run)
+        state = "complete" if done else ("partial" if evals else "not started")
         last = f", at {evals[-1]['x']:,} of {budget(args, run[3]):,}, success {evals[-1]['success_rate']:.2f}" \
             if evals else ""
         print(f"{str(path.relative_to(args.work)):<48} {state}{last}")

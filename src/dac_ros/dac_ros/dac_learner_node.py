@@ -45,9 +45,10 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 
+from dac_ros.core.config import VARIANT_FIELDS
 from dac_ros.core.training import early_stop_note
 from dac_ros.learner import Command, LearnerSettings, Rejected, Reset, Warning
-from dac_ros.learner_setup import (AGENT_DEFAULTS, AGENT_FROM_ALGO, LOOP_DEFAULTS, LOOP_FROM_SEED, LearnerPlan,
+from dac_ros.learner_setup import (AGENT_DEFAULTS, LOOP_DEFAULTS, LOOP_FROM_SEED, LearnerPlan,
                                    LiveDemonstrations, RunKeeper, open_deployment, open_training,
                                    status_numbers)
 from dac_ros.liveness import LivenessConfig, PeerGone
@@ -57,7 +58,7 @@ from dac_ros.transitions import TransitionRules
 
 PARAMS = (dataclass_params("", LearnerSettings()) + dataclass_params("", LOOP_DEFAULTS, skip=LOOP_FROM_SEED)
           + dataclass_params("", LivenessConfig()) + dataclass_params("", TransitionRules())
-          + dataclass_params("agent", AGENT_DEFAULTS, skip=AGENT_FROM_ALGO))
+          + dataclass_params("agent", AGENT_DEFAULTS, skip=VARIANT_FIELDS))
 
 RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
 #: The status is state, not a stream: the latest one is kept for subscribers that join later.

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from dac_ros.core.config import VARIANT_FIELDS, AgentConfig, variant
+from dac_ros.core.config import AgentConfig, variant
 from dac_ros.core.training import LoopConfig
 from dac_ros.learner import LearnerSettings, OnlineConfig, OnlineLearner
 from dac_ros.liveness import LivenessConfig
@@ -161,7 +161,7 @@ class LiveDemonstrations:
             return line
         try:
             agent.add_expert_episodes([episode])
-        except ValueError as error:   # nothing of it is left to learn from (all idle, or subsampled away)
+        except ValueError as error:   # nothing of it is left to learn from (subsampled away)
             return f"skipped a live demonstration of {len(episode)} steps: {error}"
         return f"added a live demonstration of {len(episode)} steps"
 
@@ -171,8 +171,8 @@ class LiveDemonstrations:
 #: states and the discriminator's kind come from ``algo``.
 AGENT_DEFAULTS = AgentConfig(subsampling=1)
 LOOP_DEFAULTS = LoopConfig()
-#: The fields of AGENT_DEFAULTS that are no parameter (``algo`` picks them) and of LOOP_DEFAULTS (seeded).
-AGENT_FROM_ALGO = VARIANT_FIELDS
+#: The fields of LOOP_DEFAULTS that are no parameter (seeded); those of AGENT_DEFAULTS are VARIANT_FIELDS
+#: (``algo`` picks them).
 LOOP_FROM_SEED = ("train_seed",)
 
 

@@ -35,7 +35,7 @@ class Candidate:
     @property
     def steps(self) -> int:
         """How long it trained: env steps (DAC) or gradient steps (BC)."""
-        return trained_steps(self.agent)
+        return int(self.agent.steps if isinstance(self.agent, BCAgent) else self.agent.env_steps)
 
     @property
     def unit(self) -> str:
@@ -50,10 +50,6 @@ class Candidate:
 def load_agent(state: dict[str, Any]) -> Any:
     """The agent a checkpoint holds: a :class:`BCAgent` (``kind`` ``"bc"``) or a :class:`DACAgent`."""
     return BCAgent.from_state_dict(state) if state.get("kind") == "bc" else DACAgent.from_state_dict(state)
-
-
-def trained_steps(agent: Any) -> int:
-    return int(agent.steps if isinstance(agent, BCAgent) else agent.env_steps)
 
 
 def score(agent: Any, make_env: Callable[[], Any], episodes: int, seed: int) -> dict[str, Any]:
