@@ -55,6 +55,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 from report import markdown_table, write_section  # noqa: E402
 from bench_peers import evaluations, first_reaching  # noqa: E402
 from run_pool import run_all  # noqa: E402
+from run_records import RunRecords, carried_note  # noqa: E402
 
 SOURCES = ("novice", "practised", "keyboard", "mouse", "scripted")
 
@@ -147,6 +148,34 @@ def run_dir(args: argparse.Namespace, source: str, count: int, sub: int, method:
     return args.work / args.task / f"{source}-{count}-sub{sub}" / f"{method}-s{seed}"
 
 
+def run_name(run: tuple[str, int, int, str, int]) -> str:
+    source, count, sub, method, seed = run
+    return f"{source}-{count}-sub{sub}/{method}-s{seed}"
+
+
+def run_flags(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> list[str]:
+    """The ``dac_train`` flags a run adds to its cell's."""
+    source, method = run[0], run[3]
+    return [*PLANS[args.task].flags, *(TELEOP_FLAGS if method == "dac" and source != "scripted" else ())]
+
+
+def run_settings(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> dict[str, Any]:
+    """What defines a run's result: a record made with other settings is not this run."""
+    source, count, sub, method, seed = run
+    return {"task": args.task, "source": source, "count": count, "subsampling": sub, "method": method,
+            "seed": seed, "budget": budget(args, method), "flags": run_flags(args, run), "recorded": args.record,
+            "validation_episodes": args.validation_episodes, "held_out_episodes": args.held_out_episodes}
+
+
+def records(args: argparse.Namespace) -> RunRecords:
+    return RunRecords(section(args.task))
+
+
+def recorded(args: argparse.Namespace, run: tuple[str, int, int, str, int]):
+    """The run's summary measured earlier (elsewhere), if there is one with its settings."""
+    return records(args).load(run_name(run), run_settings(args, run))
+
+
 def budget(args: argparse.Namespace, method: str) -> int:
     return args.bc_steps if method == "bc" else args.steps
 
@@ -179,9 +208,7 @@ def command(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> li
         train = [sys.executable, "-m", "dac_ros.train_cli", "--task", args.task, "--algo", method, "--seed",
                  str(seed), "--demo-source", demo_source(args.work, args.task, source), "--demos", str(count),
                  "--subsampling", str(sub), "--steps", str(budget(args, method)), "--run-dir", str(path),
-                 "--no-progress", *PLANS[args.task].flags]
-        if method == "dac" and source != "scripted":
-            train += TELEOP_FLAGS
+                 "--no-progress", *run_flags(args, run)]
     return [sys.executable, str(Path(__file__).resolve()), "--deploy", args.task, str(path),
             str(args.validation_episodes), str(args.held_out_episodes), "--", *train]
 
@@ -207,7 +234,9 @@ def train_then_deploy(task: str, path: Path, train: list[str], validation: int, 
 
     chosen, candidates = choose_checkpoint(Run(path), lambda: make_env(task), validation)
     test = score(chosen.agent, lambda: make_env(task), held_out, HELD_OUT_SEED)
-    row = {"chosen": chosen.name, "steps": chosen.steps, "held_out": test, "held_out_episodes": held_out,
+    from report import git_revision
+
+    row = {"revision": git_revision(), "chosen": chosen.name, "steps": chosen.steps, "held_out": test, "held_out_episodes": held_out,
            "validation": {c.name: c.validation["success_rate"] for c in candidates}}
     (path / "deployed.json").write_text(json.dumps(row, indent=1) + "\n")
     print(f"deployed {chosen.line()}; held-out success {test['success_rate']:.2f} on {held_out} layouts", flush=True)
@@ -216,21 +245,34 @@ def train_then_deploy(task: str, path: Path, train: list[str], validation: int, 
 
 def train_all(args: argparse.Namespace) -> None:
     run_all([(str(run_dir(args, *run).relative_to(args.work)), command(args, run),
-              run_dir(args, *run).with_suffix(".log")) for run in planned(args) if not complete(args, run)], args.jobs)
+              run_dir(args, *run).with_suffix(".log")) for run in planned(args)
+             if not complete(args, run) and recorded(args, run) is None], args.jobs)
 
 
 # ------------------------------------------------------------------ the report
-def summary(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> dict[str, Any] | None:
+def summary(args: argparse.Namespace, run: tuple[str, int, int, str, int], carried: dict) -> dict[str, Any] | None:
+    """A complete run's summary: measured here (and recorded), or carried from its record (noted in ``carried``)."""
     evals, test, done = progress(args, run)
     if not done:
+        earlier = recorded(args, run)
+        if earlier is not None:
+            carried[run_name(run)] = earlier
+            return earlier.summary
         return None
+    s = measured(args, run, evals, test)
+    records(args).save(run_name(run), run_settings(args, run), s, test.get("revision"))
+    return s
+
+
+def measured(args: argparse.Namespace, run: tuple[str, int, int, str, int], evals: list,
+             test: dict[str, Any]) -> dict[str, Any]:
     if "nothing_to_learn" in test:   # no policy at all: a user gets nothing from these demonstrations
         return {"seed": run[4], "reach_90": None, "best": 0.0, "final": 0.0, "held_out": 0.0, "chosen": None,
-                "nothing_to_learn": test["nothing_to_learn"], "curve": ([], [])}
+                "nothing_to_learn": test["nothing_to_learn"], "curve": [[], []]}
     return {"seed": run[4], "reach_90": first_reaching(evals, PLANS[args.task].threshold),
             "best": max(e["success_rate"] for e in evals), "final": evals[-1]["success_rate"],
             "held_out": test["held_out"]["success_rate"], "chosen": test["chosen"],
-            "curve": ([e["x"] for e in evals], [e["success_rate"] for e in evals])}
+            "curve": [[e["x"] for e in evals], [e["success_rate"] for e in evals]]}
 
 
 def verdict(dac: list[float], bc: list[float]) -> str:
@@ -253,12 +295,12 @@ def report(args: argparse.Namespace) -> None:
         """One figure per seed; ``none left`` where subsampling left no demonstration step to learn from."""
         return ", ".join("none left" if "nothing_to_learn" in r else fmt([r[key]]) for r in runs) or "-"
 
-    rows, results, missing, curves = [], {}, [], {}
+    rows, results, missing, curves, carried = [], {}, [], {}, {}
     for cell in cells(args):
         source, count, sub = cell
         per_method = {}
         for method in METHODS:
-            runs = [summary(args, (*cell, method, seed)) for seed in args.seeds]
+            runs = [summary(args, (*cell, method, seed), carried) for seed in args.seeds]
             absent = [str(seed) for seed, r in zip(args.seeds, runs) if r is None]
             if absent:
                 missing.append(f"{source}-{count}-sub{sub} {method} seed{'s' if len(absent) > 1 else ''} "
@@ -303,7 +345,9 @@ def report(args: argparse.Namespace) -> None:
         "(episodes shorter than the stride lose every step but the absorbing one, which BC does not use), so "
         "there is no policy, counted as 0 held-out success.\n\n"
         f"Of the {len(rows)} cells with runs, DAC is ahead in {tally['DAC']}, BC in {tally['BC']}, and the two are "
-        f"within 5 points in {tally['either']}.\n\n"
+        f"within 5 points in {tally['either']}."
+        + (" " + carried_note(carried, f"benchmarks/results/records/{section(args.task)}/") if carried else "")
+        + "\n\n"
         + markdown_table(["source", "demos", "subsampling", f"DAC env steps to {pct}", "DAC held-out",
                           f"BC gradient steps to {pct}", "BC held-out", "verdict"], rows)
         + ("\n\nNot run yet: " + "; ".join(missing) + "." if missing else "")
@@ -320,7 +364,9 @@ def status(args: argparse.Namespace) -> None:
     for run in planned(args):
         path = run_dir(args, *run)
         evals, _, done = progress(args, run)
-        state = "complete" if done else ("partial" if evals else "not started")
+        earlier = None if done else recorded(args, run)
+        state = ("complete" if done else f"recorded (revision {earlier.revision}, {earlier.measured})" if earlier
+                 else "partial" if evals else "not started")
         last = f", at {evals[-1]['x']:,} of {budget(args, run[3]):,}, success {evals[-1]['success_rate']:.2f}" \
             if evals else ""
         print(f"{str(path.relative_to(args.work)):<48} {state}{last}")

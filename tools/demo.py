@@ -19,7 +19,7 @@ are in ``<out>/logs``):
    layouts (``dac_ros.selection``: the learner's own evaluations chose
    ``best.pt``, so they would flatter it), evaluated in-process on held-out
    layouts, a rollout GIF of it rendered with the same simulator library, and
-   ``<out>/report.md``.
+   ``<out>/report.md`` (and its figures in ``<out>/report.json``).
 
 Ctrl-C stops every process (SIGINT, then SIGKILL after a grace period) and
 exits 130. Nothing here is specific to the demo: it is the path a user takes
@@ -28,6 +28,7 @@ with their own operator, minus the VR controller.
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import subprocess
 import sys
@@ -301,6 +302,12 @@ def main() -> int:
         "",
     ])
     (out / "report.md").write_text(report)
+    (out / "report.json").write_text(json.dumps({
+        "task": args.task, "seed": args.seed, "demos": args.demos, "operator": args.operator,
+        "deployed": chosen.name, "deployed_steps": chosen.steps, "held_out": test,
+        "validation": {c.name: c.validation["success_rate"] for c in candidates},
+        "best": best["success_rate"], "last": last["success_rate"], "last_env_steps": last["env_steps"],
+        "budget": args.steps, "stopped_early": bool(stopped), "wall_s": {"total": total, **times}}, indent=1) + "\n")
     print("\n" + report, flush=True)
     return 0
 
