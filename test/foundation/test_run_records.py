@@ -55,7 +55,7 @@ def test_a_damaged_record_is_a_one_line_error_naming_it(tmp_path, text):
 def test_the_note_names_the_revisions_and_dates_of_carried_runs():
     carried = {"a": run_records.Carried({}, "0b7f845", "2026-12-17", "Xeon"),
                "b": run_records.Carried({}, "1f5727c", "2026-12-18", "EPYC")}
-    note = run_records.carried_note(carried, "benchmarks/results/runs/x/")
+    note = run_records.carried_note(carried, "benchmarks/results/records/x/")
     assert note.startswith("2 of the runs are carried")
-    assert "0b7f845, 1f5727c" in note and "2026-12-17, 2026-12-18" in note and "EPYC; Xeon" in note and "benchmarks/results/runs/x/" in note
+    assert "0b7f845, 1f5727c" in note and "2026-12-17, 2026-12-18" in note and "EPYC; Xeon" in note and "benchmarks/results/records/x/" in note
     assert run_records.carried_note({}, "x") == ""
