@@ -45,6 +45,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import report  # noqa: E402
+from run_records import Carried, RunRecords, carried_note  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "data" / "mujoco"
@@ -177,6 +178,7 @@ def run_once(args: argparse.Namespace, script: str) -> int:
     command = " ".join(["python", script, *sys.argv[1:]])
     run.write_settings({"settings": settings, "budget": budget,
                         "commands": [*(stored["commands"] if stored else []), command],
+                        "revisions": [*(stored.get("revisions", []) if stored else []), report.git_revision()],
                         "demo_trajectories": [d.metadata["trajectory"] for d in demos or []]})
 
     env, eval_env = make_env(args.task, {}), make_env(args.task, {})
@@ -271,7 +273,7 @@ def collect(runs: Path, data: Path) -> dict[str, dict[str, list[dict[str, Any]]]
             "returns": [(r[done["x_key"]], r["mean_return"]) for r in done["evals"]],
             "x_key": done["x_key"], "steps_done": done["steps_done"], "budget": config["budget"],
             "complete": done["steps_done"] >= config["budget"], "seconds": done["seconds"],
-            "command": config["commands"][-1], "settings": settings,
+            "command": config["commands"][-1], "settings": settings, "revisions": config.get("revisions", []),
             "tail": _tail_stats(done["episodes"])})
     for result_file in sorted(runs.glob("*/imitation-*-s*/result.json")):
         result = json.loads(result_file.read_text())
@@ -291,6 +293,52 @@ def collect(runs: Path, data: Path) -> dict[str, dict[str, list[dict[str, Any]]]
         for rs in methods.values():
             rs.sort(key=lambda r: r["seed"])
     return found
+
+
+def merge_records(found: dict[str, dict[str, list[dict[str, Any]]]], section: str, args: argparse.Namespace
+                  ) -> dict[str, Carried]:
+    """Keep ``found``'s runs in the repository's run records of ``section``, and add the recorded runs
+    this machine does not have (made elsewhere or earlier), returning those carried in.
+
+    A run here replaces its record unless the record got further (a partial run started again
+    elsewhere: the longer curve stands). A recorded run of the project's own is carried only while
+    its settings are still those a run of it gets now (``_settings`` from ``args``' protocol)."""
+    from dac_ros.demo_files import read_provenance
+
+    records, carried = RunRecords(section), {}
+    here = set()
+    for task, methods in found.items():
+        for method, rs in methods.items():
+            for i, r in enumerate(rs):
+                name = f"{task}/{method}-s{r['seed']}"
+                here.add(name)
+                summary = json.loads(json.dumps(r))
+                earlier = records.load(name, summary["settings"])
+                if earlier is not None and earlier.summary["steps_done"] > summary["steps_done"]:
+                    rs[i], carried[name] = earlier.summary, earlier
+                else:   # the revisions it ran at (none noted: this checkout's)
+                    records.save(name, summary["settings"], summary,
+                                 "/".join(dict.fromkeys(summary.get("revisions", []))) or None)
+    for name, row in records.rows().items():
+        if name in here:
+            continue
+        task, run = name.split("/")
+        method, seed = run.rsplit("-s", 1)
+        if not method.startswith("imitation-"):
+            demo_file = args.data / f"{task}.npz"
+            try:
+                now = _settings(argparse.Namespace(**{**vars(args), "task": task, "method": method,
+                                                      "seed": int(seed)}), demo_file, read_provenance(demo_file))
+            except (OSError, ValueError):
+                continue
+            if row["settings"] != now:
+                continue
+        found.setdefault(task, {}).setdefault(method, []).append(row["summary"])
+        carried[name] = Carried.of(row)
+    for methods in found.values():
+        for rs in methods.values():
+            rs.sort(key=lambda r: r["seed"])
+    return carried
 
 
 def _tail_stats(episodes: list[dict[str, Any]]) -> dict[str, float]:
@@ -455,8 +503,9 @@ def remaining(found: dict[str, dict[str, list[dict[str, Any]]]], tasks: tuple[st
 def combine(args: argparse.Namespace) -> int:
     out = use_report_dir(args.report_dir)
     found = collect(args.runs, args.data)
+    carried = merge_records(found, "bench_mujoco", args)
     if not found:
-        _fail(f"no runs under {args.runs}")
+        _fail(f"no runs under {args.runs} and none recorded")
     plot = out / "plots" / "bench_mujoco.png"
     plot_tasks(found, plot, "4 subsampled expert trajectories; mean and half a std over seeds")
     todo = remaining(found, args.tasks, args.methods, args.seeds, SCRIPT, args.imitation_seeds)
@@ -470,6 +519,8 @@ def combine(args: argparse.Namespace) -> int:
              f"the same subsampled steps, drawn as a flat line at its final score. "
              f"`imitation-gail` (and `-airl`, `-bc`): the imitation library (1.0.1) with PPO, its tuned settings and "
              f"`allow_variable_horizon=True`, on gymnasium 0.29's -v4 tasks (`benchmarks/imitation/run_imitation.py`)."]
+    if carried:
+        parts.append(carried_note(carried, "benchmarks/results/records/bench_mujoco/"))
     for task in sorted(found):
         parts.append(f"### {task}\n\n" + task_table(found[task]))
     scale = _scale_table(found)

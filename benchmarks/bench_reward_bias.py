@@ -32,7 +32,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import report  # noqa: E402
 from bench_mujoco import (ROOT, RUNS, _fail, _fmt_steps, _relative, add_protocol_arguments, collect,  # noqa: E402
-                          first_reaching, mean_curve, protocol_of, remaining, run_once, status, use_report_dir)
+                          first_reaching, mean_curve, merge_records, protocol_of, remaining, run_once, status,
+                          use_report_dir)
+from run_records import carried_note  # noqa: E402
 
 BIAS_RUNS = ROOT / "runs" / "bench_reward_bias"
 SCRIPT = "benchmarks/bench_reward_bias.py"
@@ -117,16 +119,20 @@ def combine(args: argparse.Namespace) -> int:
     from dac_ros.demo_files import read_provenance
 
     out = use_report_dir(args.report_dir)
-    found = collect(args.runs, args.data).get(args.task, {})
+    slug = f"reward_bias_{args.task.lower().replace('-', '_')}"
+    everything = collect(args.runs, args.data)
+    carried = merge_records(everything, slug, args)
+    found = everything.get(args.task, {})
     if not found:
-        _fail(f"no {args.task} runs under {args.runs}")
-    bc_runs = collect(args.bc_runs, args.data).get(args.task, {}).get("bc", []) if args.bc_runs.exists() else []
+        _fail(f"no {args.task} runs under {args.runs} and none recorded")
+    bc_found = collect(args.bc_runs, args.data) if args.bc_runs.exists() else {}
+    merge_records(bc_found, "bench_mujoco", args)   # BC's runs are bench_mujoco's
+    bc_runs = bc_found.get(args.task, {}).get("bc", [])
     try:
         provenance = read_provenance(args.data / f"{args.task}.npz")
     except ValueError as exc:
         _fail(str(exc))
     lines = {"expert": provenance["expert_return_mean"], "random policy": provenance["random_return_mean"]}
-    slug = f"reward_bias_{args.task.lower().replace('-', '_')}"
     figure = out / "plots" / f"{slug}.png"
     plot(found, bc_runs, lines, figure, args.task)
     p = protocol_of({args.task: found})
@@ -140,6 +146,7 @@ def combine(args: argparse.Namespace) -> int:
              f"episodes every {p['eval_every']} env steps; score 0 = random, 1 = expert "
              f"({lines['random policy']:.0f} and {lines['expert']:.0f} return). The paper: the fixed discriminator "
              f"reached about 1000 return on Hopper, a third of its expert, above BC.",
+             *([carried_note(carried, f"benchmarks/results/records/{slug}/")] if carried else []),
              table(found, bc_runs), f"![reward bias](plots/{figure.name})"]
     if todo:
         parts.append(f"Remaining of the planned runs ({len(args.methods)} methods x {args.seeds} seeds): "

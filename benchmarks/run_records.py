@@ -23,7 +23,6 @@ from typing import Any
 
 import report
 
-ROOT = report.RESULTS / "records"
 
 
 @dataclass(frozen=True)
@@ -35,12 +34,16 @@ class Carried:
     measured: str
     machine: str
 
+    @classmethod
+    def of(cls, row: dict[str, Any]) -> "Carried":
+        return cls(row["summary"], row["revision"], row["measured"], row.get("machine", "unknown"))
+
 
 class RunRecords:
     """The records of one report section: ``save`` a finished run, ``load`` it back."""
 
-    def __init__(self, section: str, root: Path = ROOT):
-        self.folder = root / section
+    def __init__(self, section: str, root: Path | None = None):
+        self.folder = (root or report.RESULTS / "records") / section   # RESULTS: where this report's results go
 
     def path(self, name: str) -> Path:
         return self.folder / (name.replace("/", "--") + ".json")
@@ -64,18 +67,25 @@ class RunRecords:
         row = self._read(name)
         if row is None or row["settings"] != settings:
             return None
-        return Carried(row["summary"], row["revision"], row["measured"], row.get("machine", "unknown"))
+        return Carried.of(row)
+
+    def rows(self) -> dict[str, dict[str, Any]]:
+        """Every record of the section, by run name."""
+        rows = (self._read_file(path) for path in sorted(self.folder.glob("*.json"))) if self.folder.exists() else ()
+        return {row["run"]: row for row in rows}
 
     def _read(self, name: str) -> dict[str, Any] | None:
         path = self.path(name)
-        if not path.exists():
-            return None
+        return self._read_file(path) if path.exists() else None
+
+    @staticmethod
+    def _read_file(path: Path) -> dict[str, Any]:
         try:
             row = json.loads(path.read_text())
         except ValueError as exc:
             raise SystemExit(f"{path}: not a run record ({exc})") from None
-        if not isinstance(row, dict) or not {"settings", "summary", "revision", "measured"} <= set(row):
-            raise SystemExit(f"{path}: not a run record (needs settings, summary, revision and measured)")
+        if not isinstance(row, dict) or not {"run", "settings", "summary", "revision", "measured"} <= set(row):
+            raise SystemExit(f"{path}: not a run record (needs run, settings, summary, revision and measured)")
         return row
 
 
@@ -86,6 +96,7 @@ def carried_note(carried: dict[str, Carried], where: str) -> str:
     revisions = sorted({c.revision for c in carried.values()})
     dates = sorted({c.measured for c in carried.values()})
     machines = sorted({c.machine for c in carried.values()})
-    return (f"{len(carried)} of the runs are carried from earlier measurements (revision"
+    return (f"{len(carried)} of the runs {'is' if len(carried) == 1 else 'are'} carried from earlier "
+            f"measurements (revision"
             f"{'s' if len(revisions) > 1 else ''} {', '.join(revisions)}, {', '.join(dates)}, on "
             f"{'; '.join(machines)}; their records are in `{where}`).")

@@ -128,7 +128,8 @@ def train(procs: Processes, args: argparse.Namespace, session: Path, run_dir: Pa
                           f"dense_eval_until:={args.steps}", f"checkpoint_every:={args.eval_every}",
                           f"agent.expert_absorbing_weight:={float(args.absorbing_weight)}",
                           f"agent.idle_action:={float(args.idle_action)}",
-                          f"stop_at_success:={float(args.stop_at_success)}", f"stop_patience:={args.stop_patience}")
+                          f"stop_at_success:={float(args.stop_at_success)}", f"stop_patience:={args.stop_patience}",
+                          f"threads:={args.threads}")
     run = Run(run_dir)
     seen = 0
 
@@ -221,6 +222,9 @@ def main() -> int:
                         help=loop_fields["stop_at_success"].metadata["help"] + "; the learner's stop_at_success")
     parser.add_argument("--stop-patience", type=int, default=LoopConfig.stop_patience,
                         help=loop_fields["stop_patience"].metadata["help"])
+    parser.add_argument("--threads", type=int, default=0,
+                        help="the learner's torch CPU threads (0: one per core; its updates run while the "
+                             "simulator waits)")
     parser.add_argument("--eval-episodes", type=int, default=30, help="noise-free episodes per evaluation")
     parser.add_argument("--validation-episodes", type=int, default=50,
                         help="validation episodes that choose the checkpoint to deploy (best.pt or latest.pt)")

@@ -38,6 +38,7 @@ node with one line naming it.
 """
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -119,9 +120,9 @@ class DacLearner(Node):
         self._status_type = TrainingStatus
         import torch
 
-        torch.set_num_threads(1)
         self.plan = LearnerPlan.from_values(declare_all(self, PARAMS))
         self.s, self.sims = self.plan.settings, self.plan.sims
+        torch.set_num_threads(self.s.threads or os.cpu_count() or 1)
         self.links = {ns: SimulatorLink(self, ns, self.s.max_step * self.s.control_hz) for ns in self.sims}
         self.create_subscription(Transition, "demonstrations", self.on_demonstration, TRANSITIONS)
         self.status_pub = self.create_publisher(TrainingStatus, "training_status", LATCHED)

@@ -538,5 +538,7 @@ class LearnerSettings:
     control_hz: float = documented(10.0, "The simulators' control rate (Hz); must match them.", positive)
     max_update_lag: int = documented(100, "Simulators wait while more updates than this are owed.", non_negative)
     updates_per_tick: int = documented(4, "Gradient updates run per executor pass between callbacks.", positive)
+    threads: int = documented(1, "torch CPU threads of the updates; 0: one per core (fastest when the learner has "
+                                 "the machine to itself; keep 1 beside other busy processes).", non_negative)
     command_timeout: float = documented(0.5, "Deploy: zero displacement when no observation arrived for this long "
                                              "(s).", positive)
