@@ -216,7 +216,9 @@ def command(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> li
 def train_then_deploy(task: str, path: Path, train: list[str], validation: int, held_out: int) -> int:
     """Run a training command; choose the checkpoint to deploy on validation layouts; test it on held-out ones.
     A run refused because its demonstrations leave nothing to learn from is recorded as such."""
-    refused = []
+    from report import git_revision
+
+    revision, refused = git_revision(), []   # the code the run trains with
     with subprocess.Popen(train, stderr=subprocess.PIPE, text=True) as trained:   # its lines reach the log as they come
         for line in trained.stderr:
             sys.stderr.write(line)
@@ -234,9 +236,7 @@ def train_then_deploy(task: str, path: Path, train: list[str], validation: int, 
 
     chosen, candidates = choose_checkpoint(Run(path), lambda: make_env(task), validation)
     test = score(chosen.agent, lambda: make_env(task), held_out, HELD_OUT_SEED)
-    from report import git_revision
-
-    row = {"revision": git_revision(), "chosen": chosen.name, "steps": chosen.steps, "held_out": test, "held_out_episodes": held_out,
+    row = {"revision": revision, "chosen": chosen.name, "steps": chosen.steps, "held_out": test, "held_out_episodes": held_out,
            "validation": {c.name: c.validation["success_rate"] for c in candidates}}
     (path / "deployed.json").write_text(json.dumps(row, indent=1) + "\n")
     print(f"deployed {chosen.line()}; held-out success {test['success_rate']:.2f} on {held_out} layouts", flush=True)
