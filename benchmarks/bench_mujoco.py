@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import hashlib
 import json
 import signal
@@ -115,6 +116,7 @@ def demonstration_count(method: str, demos: int) -> int:
     return 0 if method.startswith("fixed-") else demos
 
 
+@functools.lru_cache(maxsize=None)   # merge_records checks every record against its task's file
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 

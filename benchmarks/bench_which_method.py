@@ -52,7 +52,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT / "tools"))
-from report import markdown_table, write_section  # noqa: E402
+from report import git_revision, markdown_table, write_section  # noqa: E402
 from bench_peers import evaluations, first_reaching  # noqa: E402
 from run_pool import run_all  # noqa: E402
 from run_records import RunRecords, carried_note  # noqa: E402
@@ -216,8 +216,6 @@ def command(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> li
 def train_then_deploy(task: str, path: Path, train: list[str], validation: int, held_out: int) -> int:
     """Run a training command; choose the checkpoint to deploy on validation layouts; test it on held-out ones.
     A run refused because its demonstrations leave nothing to learn from is recorded as such."""
-    from report import git_revision
-
     revision, refused = git_revision(), []   # the code the run trains with
     with subprocess.Popen(train, stderr=subprocess.PIPE, text=True) as trained:   # its lines reach the log as they come
         for line in trained.stderr:

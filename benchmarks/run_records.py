@@ -24,7 +24,6 @@ from typing import Any
 import report
 
 
-
 @dataclass(frozen=True)
 class Carried:
     """A run's summary taken from its record, with where it came from."""
