@@ -13,7 +13,10 @@ are in ``<out>/logs``):
    bags as demonstrations); the learner evaluates without noise as it goes and
    exits at the step budget, or sooner once ``--stop-patience`` evaluations in a
    row (3, of ``--eval-episodes`` layouts each) reach ``--stop-at-success``
-   (0.9), leaving ``<out>/run`` (config, metrics, checkpoints, learning curve);
+   (0.9): with ``--stop-rule confirm`` (the default) one policy on 3 disjoint
+   sets of layouts, evaluated back to back, an evaluation giving up once it can
+   no longer reach the target; leaving ``<out>/run`` (config, metrics,
+   checkpoints, learning curve);
 3. **report**: the checkpoint to deploy, ``checkpoints/best.pt`` (the agent at
    its best evaluation) or ``latest.pt``, whichever does better on validation
    layouts (``dac_ros.selection``: the learner's own evaluations chose
@@ -117,6 +120,7 @@ def record(procs: Processes, args: argparse.Namespace, demos_dir: Path) -> Path:
 
 def train(procs: Processes, args: argparse.Namespace, session: Path, run_dir: Path) -> None:
     """Stage 2: DAC over ROS against a lockstep simulator until the step budget."""
+    from dac_ros.core.training import LoopConfig, episodes_note
     from dac_ros.run_dir import Run
 
     procs.start("train_sim", "dac_kuka_sim", "kuka_sim", "mode:=lockstep", f"task:={args.task}",
@@ -129,15 +133,19 @@ def train(procs: Processes, args: argparse.Namespace, session: Path, run_dir: Pa
                           f"agent.expert_absorbing_weight:={float(args.absorbing_weight)}",
                           f"agent.idle_action:={float(args.idle_action)}",
                           f"stop_at_success:={float(args.stop_at_success)}", f"stop_patience:={args.stop_patience}",
+                          f"stop_confirm:={str(args.stop_rule == 'confirm').lower()}",
+                          f"eval_give_up:={str(args.stop_rule == 'confirm').lower()}",
                           f"threads:={args.threads}")
     run = Run(run_dir)
     seen = 0
+
+    loop = LoopConfig(eval_episodes=args.eval_episodes)
 
     def show_new_evaluations() -> int:
         evals = run.evaluations()
         for r in evals[seen:]:
             say(f"train: {r['env_steps']:>6} env steps  evaluation success {r['success_rate']:.2f} "
-                f"({args.eval_episodes} episodes, mean length {r['mean_length']:.1f})")
+                f"({episodes_note(r, loop)}, mean length {r['mean_length']:.1f})")
         return len(evals)
 
     while learner.poll() is None:
@@ -222,6 +230,10 @@ def main() -> int:
                         help=loop_fields["stop_at_success"].metadata["help"] + "; the learner's stop_at_success")
     parser.add_argument("--stop-patience", type=int, default=LoopConfig.stop_patience,
                         help=loop_fields["stop_patience"].metadata["help"])
+    parser.add_argument("--stop-rule", choices=("confirm", "in-a-row"), default="confirm",
+                        help="confirm: an evaluation that reaches --stop-at-success is confirmed at once on fresh "
+                             "layouts, and one that can no longer reach it gives up (the learner's stop_confirm "
+                             "and eval_give_up); in-a-row: --stop-patience evaluations --eval-every steps apart")
     parser.add_argument("--threads", type=int, default=0,
                         help="the learner's torch CPU threads (0: one per core; its updates run while the "
                              "simulator waits)")

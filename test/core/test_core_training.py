@@ -8,7 +8,8 @@ from dac_ros.core import AgentConfig, DACAgent, TD3Config, variant
 from dac_ros.core.config import DiscriminatorConfig
 from dac_ros.core.evaluation import evaluate
 from dac_ros.core.toy import PointReach, point_reach_demonstrations
-from dac_ros.core.training import LoopConfig, TrainingLoop, first_step_reaching, next_eval_step, target_held
+from dac_ros.core.training import (LoopConfig, TrainingLoop, confirmation_due, first_eval_seed, first_step_reaching,
+                                  next_eval_step, target_held)
 from dac_ros.train_cli import main
 
 
@@ -102,6 +103,58 @@ def test_a_repeated_evaluation_is_not_another_one_in_a_row_for_the_early_stop():
     assert target_held([{"success_rate": 1.0}, {"success_rate": 1.0, "repeated": True}, {"success_rate": 0.95}], cfg)
 
 
+class OneStepEpisodes:
+    """Episodes of one step whose success is fixed by the reset seed (``outcomes[seed]``)."""
+
+    def __init__(self, outcomes):
+        self.outcomes, self.seeds = outcomes, []
+
+    def reset(self, seed):
+        self.seeds.append(seed)
+        return np.zeros(2, dtype=np.float32), {}
+
+    def step(self, action):
+        success = self.outcomes[self.seeds[-1]]
+        return np.zeros(2, dtype=np.float32), float(success), True, False, {"success": success}
+
+
+def test_an_evaluation_gives_up_once_it_cannot_reach_the_target_and_its_verdict_never_changes():
+    rng = np.random.default_rng(0)
+    policy = lambda obs: np.zeros(1)  # noqa: E731
+    for trial in range(300):
+        episodes, target = int(rng.integers(1, 40)), float(rng.choice([0.5, 0.8, 0.9, 1.0]))
+        outcomes = list(rng.random(episodes) < rng.random())
+        full = evaluate(OneStepEpisodes(outcomes), policy, episodes, seed=0)
+        env = OneStepEpisodes(outcomes)
+        cut = evaluate(env, policy, episodes, seed=0, give_up_below=target)
+        assert (cut.success_rate >= target) == (full.success_rate >= target), (outcomes, target)
+        assert cut.success_rate <= full.success_rate
+        if cut.cut_after is None:
+            assert cut.success_rate == full.success_rate and len(env.seeds) == episodes
+        else:   # it stopped at the first episode after which the target was out of reach
+            ran = cut.cut_after
+            assert len(env.seeds) == ran < episodes and cut.as_dict()["cut_after"] == ran
+            assert (sum(outcomes[:ran]) + episodes - ran) / episodes < target
+            assert (sum(outcomes[:ran - 1]) + episodes - ran + 1) / episodes >= target
+    still = evaluate(OneStepEpisodes([False] * 30), policy, 30, seed=0, give_up_below=0.9)
+    assert still.cut_after == 4 and still.success_rate == 0.0     # 26 left after 4 failures: 0.87 at best
+    assert "cut_after" not in evaluate(OneStepEpisodes([True] * 30), policy, 30, 0, give_up_below=0.9).as_dict()
+
+
+def test_a_confirming_evaluation_is_due_after_one_that_reached_the_target_until_it_held():
+    cfg = LoopConfig(stop_at_success=0.9, stop_patience=3, stop_confirm=True, eval_seed=100, eval_episodes=30)
+    rows = lambda *rates: [{"success_rate": r} for r in rates]  # noqa: E731
+    assert confirmation_due(rows(0.5), cfg) == 0
+    assert confirmation_due(rows(0.5, 0.95), cfg) == 1
+    assert confirmation_due(rows(0.95, 1.0), cfg) == 2
+    assert confirmation_due(rows(0.95, 1.0, 0.9), cfg) == 0          # held: the run stops
+    assert confirmation_due(rows(1.0, 0.8), cfg) == 0                # it fell short: train on
+    assert confirmation_due(rows(0.95) + [{"success_rate": 1.0, "repeated": True}], cfg) == 1   # not another one
+    assert confirmation_due(rows(0.95), LoopConfig(stop_at_success=0.9)) == 0        # stop_confirm off
+    assert confirmation_due(rows(1.0), LoopConfig(stop_confirm=True)) == 0           # no target
+    assert [first_eval_seed(k, cfg) for k in range(3)] == [100, 130, 160]           # disjoint layouts
+
+
 def test_evaluation_counts_success_and_return():
     env = PointReach()
     toward_goal = lambda obs: np.clip(obs[2:] / env.step_size, -1, 1)  # noqa: E731
@@ -161,9 +214,12 @@ def test_trainer_flags_reach_the_agent_config():
     assert td3["gamma"] == 0.99 and td3["critic_layer_norm"] is False   # the paper's settings by default
     loop = resolve_settings(build_parser().parse_args(["--task", "point-reach"]))["loop"]
     assert loop["stop_at_success"] == 0.0    # trains for --steps unless asked to stop early
+    assert (loop["stop_confirm"], loop["eval_give_up"]) == (False, False)
     loop = resolve_settings(build_parser().parse_args(["--task", "point-reach", "--stop-at-success", "0.9",
-                                                       "--stop-patience", "4"]))["loop"]
-    assert (loop["stop_at_success"], loop["stop_patience"]) == (0.9, 4)
+                                                       "--stop-patience", "4", "--stop-confirm",
+                                                       "--eval-give-up"]))["loop"]
+    assert (loop["stop_at_success"], loop["stop_patience"], loop["stop_confirm"], loop["eval_give_up"]) == \
+        (0.9, 4, True, True)
     args = build_parser().parse_args(["--task", "point-reach", "--gamma", "0.95", "--critic-layer-norm"])
     td3 = resolve_settings(args)["agent"]["td3"]
     assert td3["gamma"] == 0.95 and td3["critic_layer_norm"] is True

@@ -444,3 +444,40 @@ def test_a_run_that_stopped_early_does_not_train_again_on_resume():
     learner = OnlineLearner(small_agent(), ["sim0"], POINT_REACH_STEPS, OnlineConfig(loop=loop))
     learner.restore_evaluations([held[1], {"env_steps": 300, "success_rate": 0.5}])
     assert not learner.finished and len(learner.start()) == 1
+
+
+def test_with_stop_confirm_the_policy_that_reached_the_target_is_confirmed_at_once_in_process_and_online():
+    loop = replace(LOOP, total_steps=3000, stop_at_success=0.9, stop_patience=3, stop_confirm=True,
+                   eval_give_up=True)
+    in_process = expert_after_agent()
+    reference = TrainingLoop(in_process, PointReach(), PointReach(), loop).run()
+    last = reference[-3:]
+    assert [r.get("confirms", 0) for r in last] == [0, 1, 2] and all(r["success_rate"] == 1.0 for r in last)
+    assert len({(r["env_steps"], r["policy_version"]) for r in last}) == 1       # one policy, no training between
+    assert in_process.env_steps == last[0]["env_steps"] >= ExpertAfter.expert_from
+    failing = [r for r in reference if r["success_rate"] < loop.stop_at_success]
+    assert failing and all(r["cut_after"] == 1 for r in failing)      # 3 of 4 at best after one failure: gave up
+    in_a_row_agent = expert_after_agent()
+    TrainingLoop(in_a_row_agent, PointReach(), PointReach(), replace(loop, stop_confirm=False)).run()
+    assert in_process.env_steps < in_a_row_agent.env_steps                  # it stopped sooner
+
+    online = expert_after_agent()
+    learner = OnlineLearner(online, ["sim0"], POINT_REACH_STEPS, OnlineConfig(loop=loop, max_update_lag=0))
+    sims = FakeSims(["sim0"])
+    sims.run(learner)
+    assert learner.stopped_early and online.env_steps == in_process.env_steps
+    keys = ("env_steps", "success_rate", "cut_after", "confirms", "policy_version")
+    assert [tuple(r.get(k) for k in keys) for r in learner.evaluation.rows] == \
+        [tuple(r.get(k) for k in keys) for r in reference]
+    eval_seeds = [seed for kind, _, seed, evaluation in sims.log if kind == "reset" and evaluation]
+    episodes = loop.eval_episodes
+    assert eval_seeds[-3 * episodes:] == [loop.eval_seed + i for i in range(3 * episodes)]   # disjoint layouts
+
+
+def test_a_confirming_evaluation_left_owed_by_a_checkpoint_runs_first_on_resume():
+    loop = replace(LOOP, total_steps=3000, stop_at_success=0.9, stop_patience=2, stop_confirm=True)
+    resumed = small_agent()
+    resumed.env_steps = 200
+    learner = OnlineLearner(resumed, ["sim0"], POINT_REACH_STEPS, OnlineConfig(loop=loop))
+    learner.restore_evaluations([{"env_steps": 100, "success_rate": 0.5}, {"env_steps": 200, "success_rate": 1.0}])
+    assert learner.start() == [Reset("sim0", loop.eval_seed + loop.eval_episodes, evaluation=True)]

@@ -53,8 +53,9 @@ from typing import Any
 import numpy as np
 
 from dac_ros.core.config import VARIANTS
-from dac_ros.core.evaluation import repeat_if_unchanged, version_field
-from dac_ros.core.training import LoopConfig, next_eval_step, target_held
+from dac_ros.core.evaluation import cannot_reach, repeat_if_unchanged, version_field
+from dac_ros.core.training import (LoopConfig, confirmation_due, confirming, first_eval_seed, give_up_below,
+                                 next_eval_step, target_held)
 from dac_ros.liveness import Awaited, LivenessConfig, PeerGone, busy_gap
 from dac_ros.settings import documented, non_empty, non_negative, one_of, positive
 from dac_ros.transitions import Rejected, StepCheck, as_vector, check_continues
@@ -159,8 +160,10 @@ class RejectedTransition(Rejected):
 
 class EvaluationRounds:
     """When the learner evaluates and what each evaluation found: the in-process trainer's schedule
-    (every ``eval_every`` env steps, denser early; a fresh agent first), ``eval_episodes`` episodes with
-    seeds ``eval_seed + i``, one row per evaluation with the keys of ``EvalResult.as_dict``."""
+    (every ``eval_every`` env steps, denser early; a fresh agent first; with ``stop_confirm``, a
+    confirming round at once after one that reached the target), ``eval_episodes`` episodes with
+    seeds ``first_eval_seed(k) + i`` (fewer with ``eval_give_up``), one row per evaluation with the
+    keys of ``EvalResult.as_dict``."""
 
     def __init__(self, loop: LoopConfig, env_steps: int):
         self.loop = loop
@@ -170,39 +173,60 @@ class EvaluationRounds:
         self.rows: list[dict[str, Any]] = []
         self.new_rows: list[dict[str, Any]] = []              # not yet taken by the caller
         self.final_done = False
+        self.confirms = 0                                     # the k of the round due or running
+
+    def restore(self, rows: list[dict[str, Any]]) -> None:
+        """On resume: the run's earlier evaluations (a confirming round they left owed is due at once)."""
+        self.rows = [dict(r) for r in rows]
+        self.final_done = target_held(self.rows, self.loop)   # it stopped early
+        self.confirms = confirmation_due(self.rows, self.loop)
+        if self.confirms:
+            self.next_at = 0
 
     def due(self, steps_taken: int, done_training: bool) -> bool:
         """An evaluation is due or running."""
         return not self.final_done and (steps_taken >= self.next_at or done_training)
 
     def next_seed(self) -> int | None:
-        """The seed of the round's next episode (None: all are handed out)."""
-        if self.handed_out >= self.loop.eval_episodes:
+        """The seed of the round's next episode (None: all are handed out, or it gave up)."""
+        if self.handed_out >= self.loop.eval_episodes or self._hopeless:
             return None
         self.handed_out += 1
-        return self.loop.eval_seed + self.handed_out - 1
+        return first_eval_seed(self.confirms, self.loop) + self.handed_out - 1
 
     def record(self, success: bool, episode_return: float, length: int) -> None:
         self.results.append((bool(success), float(episode_return), int(length)))
 
     @property
+    def _hopeless(self) -> bool:
+        target = give_up_below(self.loop)
+        return target is not None and cannot_reach(sum(r[0] for r in self.results), len(self.results),
+                                                   self.loop.eval_episodes, target)
+
+    @property
     def complete(self) -> bool:
-        return len(self.results) >= self.loop.eval_episodes
+        """Every episode finished, or the round gave up and those handed out finished."""
+        return len(self.results) >= self.loop.eval_episodes or (
+            bool(self.results) and self._hopeless and len(self.results) == self.handed_out)
 
     def close(self, env_steps: int, episodes: int, final: bool, policy_version: int | None = None) -> dict[str, Any]:
         """Sum the round up into its row; the next round is scheduled from ``env_steps``."""
         successes, returns, lengths = zip(*self.results)
-        row = {"env_steps": env_steps, "episodes": episodes, "success_rate": float(np.mean(successes)),
+        cut = {} if len(successes) >= self.loop.eval_episodes else {"cut_after": len(successes)}
+        row = {"env_steps": env_steps, "episodes": episodes,
+               "success_rate": sum(successes) / self.loop.eval_episodes,
                "mean_return": float(np.mean(returns)), "std_return": float(np.std(returns)),
-               "mean_length": float(np.mean(lengths)),
-               **version_field(policy_version)}
+               "mean_length": float(np.mean(lengths)), **cut,
+               **version_field(policy_version), **confirming(self.confirms)}
         return self._add(row, final)
 
     def repeat_if_unchanged(self, policy_version: int | None, env_steps: int, episodes: int, steps_taken: int) -> bool:
         """Before a round starts: the policy has not changed since the last evaluation
         (:func:`repeat_if_unchanged`), so its row is repeated and no episode runs. The next round
-        is scheduled from ``steps_taken`` (held steps included), so it is not due at once."""
-        row = None if self.handed_out else repeat_if_unchanged(self.rows, policy_version, env_steps, episodes)
+        is scheduled from ``steps_taken`` (held steps included), so it is not due at once. A
+        confirming round always runs (the same policy, other layouts)."""
+        row = None if self.handed_out or self.confirms else repeat_if_unchanged(self.rows, policy_version,
+                                                                                 env_steps, episodes)
         if row is not None:
             self._add(row, False, steps_taken)
         return row is not None
@@ -212,7 +236,9 @@ class EvaluationRounds:
         self.new_rows.append(row)
         self.results, self.handed_out = [], 0
         self.final_done = final or target_held(self.rows, self.loop)   # the last one: no other evaluation
-        self.next_at = next_eval_step(row["env_steps"] if scheduled_from is None else scheduled_from, self.loop)
+        self.confirms = 0 if final else confirmation_due(self.rows, self.loop)
+        self.next_at = 0 if self.confirms else next_eval_step(
+            row["env_steps"] if scheduled_from is None else scheduled_from, self.loop)
         return row
 
 
@@ -234,8 +260,7 @@ class OnlineLearner:
 
     def restore_evaluations(self, rows: list[dict[str, Any]]) -> None:
         """On resume: the run's earlier evaluations (for the status)."""
-        self.evaluation.rows = [dict(r) for r in rows]
-        self.evaluation.final_done = target_held(self.evaluation.rows, self.cfg.loop)   # it stopped early
+        self.evaluation.restore(rows)
 
     # ------------------------------------------------------------------ state
 

@@ -103,6 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help=loop_help["stop_at_success"].metadata["help"])
     run.add_argument("--stop-patience", type=int, default=LoopConfig.stop_patience,
                      help=loop_help["stop_patience"].metadata["help"])
+    run.add_argument("--stop-confirm", action="store_true", help=loop_help["stop_confirm"].metadata["help"])
+    run.add_argument("--eval-give-up", action="store_true", help=loop_help["eval_give_up"].metadata["help"])
     run.add_argument("--run-dir", default=None, help="run directory (default runs/<timestamp>-<task>-<algo>-s<seed>)")
     run.add_argument("--resume", default=None, metavar="RUN_DIR",
                      help="continue the run in RUN_DIR from its latest checkpoint (its settings are kept)")
@@ -131,7 +133,8 @@ def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
         "loop": LoopConfig(total_steps=20_000 if args.steps is None else args.steps, eval_every=args.eval_every,
                            dense_eval_every=args.dense_eval_every, dense_eval_until=args.dense_eval_until,
                            eval_episodes=args.eval_episodes, train_seed=train_seed(args.seed),
-                           stop_at_success=args.stop_at_success, stop_patience=args.stop_patience).__dict__,
+                           stop_at_success=args.stop_at_success, stop_patience=args.stop_patience,
+                           stop_confirm=args.stop_confirm, eval_give_up=args.eval_give_up).__dict__,
         "checkpoint_every": args.checkpoint_every,
     }
     if args.algo == "bc":

@@ -18,6 +18,9 @@ class EvalResult:
         mean_return, std_return: undiscounted environment return.
         mean_length: steps per episode.
         returns: per-episode returns.
+        cut_after: the episodes run, when the evaluation gave up before ``episodes`` (``give_up_below``):
+            the success rate then counts the others as failures (a lower bound); the other figures
+            are over the episodes run. ``None``: every episode ran.
     """
 
     success_rate: float
@@ -25,6 +28,7 @@ class EvalResult:
     std_return: float
     mean_length: float
     returns: list[float] = field(default_factory=list)
+    cut_after: int | None = None
 
     def normalized_return(self, random_return: float | None, expert_return: float | None) -> float | None:
         """``(R - R_random) / (R_expert - R_random)``: 0 = random policy, 1 = expert (paper's score)."""
@@ -33,15 +37,25 @@ class EvalResult:
         return (self.mean_return - random_return) / (expert_return - random_return)
 
     def as_dict(self) -> dict[str, Any]:
-        return {"success_rate": self.success_rate, "mean_return": self.mean_return,
-                "std_return": self.std_return, "mean_length": self.mean_length}
+        row = {"success_rate": self.success_rate, "mean_return": self.mean_return,
+               "std_return": self.std_return, "mean_length": self.mean_length}
+        return row if self.cut_after is None else {**row, "cut_after": self.cut_after}
 
 
-def evaluate(env: Any, policy: Policy, episodes: int, seed: int) -> EvalResult:
+def cannot_reach(successes: int, finished: int, episodes: int, target: float) -> bool:
+    """An evaluation of ``episodes`` episodes, ``successes`` of the ``finished`` ones successful, can
+    no longer reach a success rate of ``target`` even if every other episode succeeds."""
+    return (successes + episodes - finished) / episodes < target
+
+
+def evaluate(env: Any, policy: Policy, episodes: int, seed: int, give_up_below: float | None = None) -> EvalResult:
     """Run ``episodes`` episodes of ``policy`` on a gymnasium ``env``, episode ``i`` reset with
-    seed ``seed + i`` (the same set of starts at every evaluation)."""
+    seed ``seed + i`` (the same set of starts at every evaluation). ``give_up_below``: stop as soon
+    as the success rate can no longer reach it (:func:`cannot_reach`; ``EvalResult.cut_after``)."""
     returns, lengths, successes = [], [], []
     for i in range(episodes):
+        if give_up_below is not None and cannot_reach(sum(successes), i, episodes, give_up_below):
+            break
         obs, info = env.reset(seed=seed + i)
         total, steps, done = 0.0, 0, False
         while not done:
@@ -53,8 +67,8 @@ def evaluate(env: Any, policy: Policy, episodes: int, seed: int) -> EvalResult:
         lengths.append(steps)
         successes.append(bool(info.get("success", False)))
     r = np.asarray(returns)
-    return EvalResult(float(np.mean(successes)), float(r.mean()), float(r.std()), float(np.mean(lengths)),
-                      returns)
+    return EvalResult(sum(successes) / episodes, float(r.mean()), float(r.std()), float(np.mean(lengths)),
+                      returns, cut_after=None if len(returns) == episodes else len(returns))
 
 
 def version_field(policy_version: int | None) -> dict[str, int]:

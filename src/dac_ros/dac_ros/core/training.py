@@ -33,6 +33,16 @@ class LoopConfig:
              "(0: never stop early)", unit_interval)
     stop_patience: int = documented(3, "evaluations in a row that must reach stop_at_success (one lucky "
                                        "evaluation does not stop the run)", positive)
+    stop_confirm: bool = documented(
+        False, "an evaluation that reaches stop_at_success is followed at once, with no training in between, "
+               "by the next of the stop_patience evaluations: the same policy on fresh layouts (seeds "
+               "eval_seed + k * eval_episodes + i for the k-th in a row), so the run stops at the first policy "
+               "that held the target on stop_patience disjoint sets of layouts; false: each comes eval_every "
+               "env steps later, on the same layouts")
+    eval_give_up: bool = documented(
+        False, "end an evaluation as soon as it can no longer reach stop_at_success (its row's cut_after: the "
+               "episodes run; its success rate counts the others as failures, a lower bound); no stop decision "
+               "changes, the evaluations of a policy far from the target cost a few episodes")
 
 
 def target_held(evaluations: list[dict[str, Any]], cfg: LoopConfig) -> bool:
@@ -41,6 +51,28 @@ def target_held(evaluations: list[dict[str, Any]], cfg: LoopConfig) -> bool:
     recent = [row for row in evaluations if not row.get("repeated")][-cfg.stop_patience:]
     return (cfg.stop_at_success > 0 and len(recent) == cfg.stop_patience
             and all(row["success_rate"] >= cfg.stop_at_success for row in recent))
+
+
+def confirmation_due(evaluations: list[dict[str, Any]], cfg: LoopConfig) -> int:
+    """With ``cfg.stop_confirm``: how many evaluations in a row (repeated rows aside) reached the target
+    while it has not held yet, i.e. the ``k`` of the confirming evaluation due at once; 0: none is due."""
+    if not cfg.stop_confirm or target_held(evaluations, cfg):
+        return 0
+    recent = [row for row in evaluations if not row.get("repeated")]
+    k = 0
+    while k < len(recent) and recent[-1 - k]["success_rate"] >= cfg.stop_at_success > 0:
+        k += 1
+    return k
+
+
+def first_eval_seed(k: int, cfg: LoopConfig) -> int:
+    """The seed of episode 0 of the ``k``-th confirming evaluation (0: an ordinary one)."""
+    return cfg.eval_seed + k * cfg.eval_episodes
+
+
+def give_up_below(cfg: LoopConfig) -> float | None:
+    """The success rate an evaluation gives up below (``eval_give_up``), or None: it never does."""
+    return cfg.stop_at_success if cfg.eval_give_up and cfg.stop_at_success > 0 else None
 
 
 def next_eval_step(steps: int, cfg: LoopConfig) -> int:
@@ -54,7 +86,9 @@ def next_eval_step(steps: int, cfg: LoopConfig) -> int:
 
 def early_stop_note(cfg: LoopConfig) -> str:
     """What a run that stopped early says about it."""
-    return f"stopped early: {cfg.stop_patience} evaluations in a row at success >= {cfg.stop_at_success:g}"
+    where = " of one policy on disjoint layouts" if cfg.stop_confirm else ""
+    return (f"stopped early: {cfg.stop_patience} evaluations in a row{where} at success >= "
+            f"{cfg.stop_at_success:g}")
 
 
 class TrainingLoop:
@@ -86,21 +120,27 @@ class TrainingLoop:
         return target_held(self.earlier + self.evaluations, self.cfg)
 
     def evaluate(self) -> dict[str, Any]:
-        """One evaluation: run, or repeated when the policy has not changed (never the last one)."""
+        """One evaluation: run, or repeated when the policy has not changed (never the last one); then,
+        with ``stop_confirm``, its confirming evaluations (before the last one, none)."""
         agent = self.agent
         policy_version = getattr(agent, "policy_version", None)
         final = agent.env_steps >= self.cfg.total_steps
         row = None if final else repeat_if_unchanged(self.earlier + self.evaluations, policy_version,
                                                      agent.env_steps, agent.episodes)
-        if row is None:
-            result = evaluate(self.eval_env, lambda o: agent.act(o, explore=False), self.cfg.eval_episodes,
-                              self.cfg.eval_seed)
-            row = {"env_steps": agent.env_steps, "episodes": agent.episodes, **result.as_dict(),
-                   **version_field(policy_version)}
-        self.evaluations.append(row)
-        if self.on_eval:
-            self.on_eval(row)
-        return row
+        k = 0
+        while True:
+            if row is None:
+                result = evaluate(self.eval_env, lambda o: agent.act(o, explore=False), self.cfg.eval_episodes,
+                                  first_eval_seed(k, self.cfg), give_up_below(self.cfg))
+                row = {"env_steps": agent.env_steps, "episodes": agent.episodes, **result.as_dict(),
+                       **version_field(policy_version), **confirming(k)}
+            self.evaluations.append(row)
+            if self.on_eval:
+                self.on_eval(row)
+            k = 0 if final else confirmation_due(self.earlier + self.evaluations, self.cfg)
+            if not k:
+                return row
+            row = None
 
     def run(self) -> list[dict[str, Any]]:
         """Train until ``total_steps`` environment steps (counting those of a resumed agent), or until
@@ -148,11 +188,17 @@ def train_bc(agent: BCAgent, eval_env: Any, cfg: LoopConfig, on_eval: Callback |
     rows: list[dict[str, Any]] = []
 
     def do_eval(stats: dict[str, float]) -> None:
-        result = evaluate(eval_env, lambda o: agent.act(o, explore=False), cfg.eval_episodes, cfg.eval_seed)
-        row = {"env_steps": 0, "bc_steps": agent.steps, **result.as_dict(), **stats}
-        rows.append(row)
-        if on_eval:
-            on_eval(row)
+        k = 0
+        while True:
+            result = evaluate(eval_env, lambda o: agent.act(o, explore=False), cfg.eval_episodes,
+                              first_eval_seed(k, cfg), give_up_below(cfg))
+            row = {"env_steps": 0, "bc_steps": agent.steps, **result.as_dict(), **stats, **confirming(k)}
+            rows.append(row)
+            if on_eval:
+                on_eval(row)
+            k = 0 if agent.steps >= cfg.total_steps else confirmation_due(earlier + rows, cfg)
+            if not k:
+                return
 
     if agent.steps == 0:
         do_eval({})
@@ -163,6 +209,18 @@ def train_bc(agent: BCAgent, eval_env: Any, cfg: LoopConfig, on_eval: Callback |
             on_progress(agent.steps)
         do_eval(stats)
     return rows
+
+
+def confirming(k: int) -> dict[str, int]:
+    """The ``confirms`` entry of a confirming evaluation's row (the ``k``-th in a row; none for 0)."""
+    return {"confirms": k} if k else {}
+
+
+def episodes_note(row: dict[str, Any], cfg: LoopConfig) -> str:
+    """How many episodes an evaluation row stands for, in words (``cut_after``, ``confirms``)."""
+    note = (f"gave up after {row['cut_after']} of {cfg.eval_episodes} episodes" if "cut_after" in row
+            else f"{cfg.eval_episodes} episodes")
+    return note + (f", confirmation {row['confirms']} on fresh layouts" if row.get("confirms") else "")
 
 
 def first_step_reaching(evaluations: list[dict[str, Any]], key: str, threshold: float) -> int | None:
