@@ -94,3 +94,22 @@ def _leaves(tree):
             yield from _leaves(v)
     else:
         yield tree
+
+
+
+def test_threads_0_means_one_per_core_for_the_trainer_as_for_the_node(tmp_path):
+    import os
+
+    from dac_ros.core.device import cpu_threads
+    from dac_ros.train_cli import main
+
+    assert cpu_threads(0) == (os.cpu_count() or 1) and cpu_threads(3) == 3
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        assert main(["--task", "point-reach", "--demos", "2", "--steps", "10", "--eval-every", "10",
+                     "--dense-eval-every", "0", "--eval-episodes", "1", "--threads", "0", "--no-progress",
+                     "--run-dir", str(tmp_path / "run")]) == 0
+        assert torch.get_num_threads() == (os.cpu_count() or 1)
+    finally:
+        torch.set_num_threads(before)

@@ -38,7 +38,6 @@ node with one line naming it.
 """
 from __future__ import annotations
 
-import os
 import time
 
 import numpy as np
@@ -47,6 +46,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 
 from dac_ros.core.config import VARIANT_FIELDS
+from dac_ros.core.device import cpu_threads
 from dac_ros.core.training import early_stop_note
 from dac_ros.learner import Command, LearnerSettings, Rejected, Reset, Warning
 from dac_ros.learner_setup import (AGENT_DEFAULTS, LOOP_DEFAULTS, LOOP_FROM_SEED, LearnerPlan,
@@ -122,7 +122,7 @@ class DacLearner(Node):
 
         self.plan = LearnerPlan.from_values(declare_all(self, PARAMS))
         self.s, self.sims = self.plan.settings, self.plan.sims
-        torch.set_num_threads(self.s.threads or os.cpu_count() or 1)
+        torch.set_num_threads(cpu_threads(self.s.threads))
         self.links = {ns: SimulatorLink(self, ns, self.s.max_step * self.s.control_hz) for ns in self.sims}
         self.create_subscription(Transition, "demonstrations", self.on_demonstration, TRANSITIONS)
         self.status_pub = self.create_publisher(TrainingStatus, "training_status", LATCHED)

@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from dac_ros.core.config import VARIANTS
+from dac_ros.core.device import THREADS_HELP
 from dac_ros.core.evaluation import cannot_reach, repeat_if_unchanged, version_field
 from dac_ros.core.training import (LoopConfig, confirmation_due, confirming, first_eval_seed, give_up_below,
                                  next_eval_step, target_held)
@@ -563,7 +564,7 @@ class LearnerSettings:
     control_hz: float = documented(10.0, "The simulators' control rate (Hz); must match them.", positive)
     max_update_lag: int = documented(100, "Simulators wait while more updates than this are owed.", non_negative)
     updates_per_tick: int = documented(4, "Gradient updates run per executor pass between callbacks.", positive)
-    threads: int = documented(1, "torch CPU threads of the updates; 0: one per core (fastest when the learner has "
-                                 "the machine to itself; keep 1 beside other busy processes).", non_negative)
+    threads: int = documented(1, f"{THREADS_HELP} (of the updates; 0 is fastest when the learner has the machine "
+                                 "to itself; keep 1 beside other busy processes).", non_negative)
     command_timeout: float = documented(0.5, "Deploy: zero displacement when no observation arrived for this long "
                                              "(s).", positive)

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from dac_ros.core.device import THREADS_HELP, cpu_threads
 from dac_ros.exits import USER_ERRORS, StopRequest, report
 from dac_ros.run_dir import Run, next_checkpoint_step
 from dac_ros.tasks import KUKA_PREFIX, TOY_TASK, env_dims, load_demonstrations, make_env, train_seed
@@ -109,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--resume", default=None, metavar="RUN_DIR",
                      help="continue the run in RUN_DIR from its latest checkpoint (its settings are kept)")
     run.add_argument("--checkpoint-every", type=int, default=5000, help="env steps between checkpoints")
-    run.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    run.add_argument("--threads", type=int, default=1, help=THREADS_HELP)
     run.add_argument("--device", default=agent.device, help=AgentConfig.__dataclass_fields__["device"].metadata["help"]
                      + " (DAC and its variants; bc runs on the CPU)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -224,7 +225,7 @@ def _train(args: argparse.Namespace, state: dict[str, Any]) -> int:
     from dac_ros.core.training import LoopConfig, TrainingLoop, early_stop_note, target_held, train_bc
     from dac_ros.settings import problems, tuple_fields
 
-    torch.set_num_threads(max(1, args.threads))
+    torch.set_num_threads(cpu_threads(args.threads))
     if args.resume:
         run, checkpoint = Run.open(args.resume, resume=True)
         settings = run.settings()

@@ -7,6 +7,7 @@ tensors, so one written on a GPU loads on a machine without one.
 """
 from __future__ import annotations
 
+import os
 import re
 from typing import TYPE_CHECKING, Any
 
@@ -14,6 +15,14 @@ if TYPE_CHECKING:
     import torch
 
 DEVICE_NAMES = r"cpu|auto|cuda(:\d+)?"   # checked without importing torch (settings are plain Python)
+
+
+THREADS_HELP = "torch CPU threads; 0: one per core"
+
+
+def cpu_threads(setting: int) -> int:
+    """The torch CPU threads a ``threads`` setting asks for (``THREADS_HELP``)."""
+    return setting or os.cpu_count() or 1
 
 
 def device_name(value: Any) -> str | None:
