@@ -481,3 +481,19 @@ def test_a_confirming_evaluation_left_owed_by_a_checkpoint_runs_first_on_resume(
     learner = OnlineLearner(resumed, ["sim0"], POINT_REACH_STEPS, OnlineConfig(loop=loop))
     learner.restore_evaluations([{"env_steps": 100, "success_rate": 0.5}, {"env_steps": 200, "success_rate": 1.0}])
     assert learner.start() == [Reset("sim0", loop.eval_seed + loop.eval_episodes, evaluation=True)]
+
+
+def test_with_several_simulators_an_evaluation_that_gave_up_waits_for_the_episodes_in_flight():
+    loop = replace(LOOP, total_steps=3000, stop_at_success=0.9, stop_patience=3, stop_confirm=True,
+                   eval_give_up=True)
+    learner = OnlineLearner(expert_after_agent(), ["sim0", "sim1", "sim2"], POINT_REACH_STEPS,
+                            OnlineConfig(loop=loop, max_update_lag=0))
+    sims = FakeSims(["sim0", "sim1", "sim2"])
+    sims.run(learner)
+    rows = learner.evaluation.rows
+    assert learner.stopped_early and [r.get("confirms", 0) for r in rows[-3:]] == [0, 1, 2]
+    gave_up = [r for r in rows if "cut_after" in r]
+    # Three started at once: each round that gave up counted the ones in flight too, and no more.
+    assert gave_up and all(1 <= r["cut_after"] <= 3 and r["success_rate"] == 0.0 for r in gave_up)
+    resets = [seed for kind, _, seed, evaluation in sims.log if kind == "reset" and evaluation]
+    assert len(resets) == sum(r.get("cut_after", loop.eval_episodes) for r in rows if not r.get("repeated"))
