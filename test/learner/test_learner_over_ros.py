@@ -28,25 +28,27 @@ def _wait_exit(proc, timeout: float, ros_client=None) -> int:
 
 
 def test_online_training_over_ros_beats_the_random_policy(node_process, tmp_path):
-    """4000 env steps of DAC over topics from 20 scripted demonstrations, evaluated before and after.
+    """2500 env steps of DAC over topics from 20 scripted demonstrations, evaluated before and after.
 
     With ``max_update_lag`` 0 the learner runs exactly the in-process schedule, so this
     run is deterministic; the random policy (the first evaluation) never succeeds. The
     networks are 64-64 (the paper's 400-300 and 100-100 learn the task too, at several times
-    the update cost); in-process, ``dac_train --hidden 64,64 --disc-hidden 64,64`` with these
-    settings reaches 0.70.
+    the update cost), and the random steps and the actor's warm-up are 500 each instead of
+    1000; in-process, ``dac_train --hidden 64,64 --disc-hidden 64,64 --start-steps 500 --set
+    agent.td3.actor_warmup_updates=500 --steps 2500`` reaches 0.85.
     """
     run_dir = tmp_path / "run"
     node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", "__ns:=/s0")
     learner = node_process("dac_ros", "dac_learner", "--ros-args", "-p", "sim_namespaces:=['/s0']",
-                           "-p", f"run_dir:={run_dir}", "-p", "scripted_demos:=20", "-p", "total_steps:=4000",
-                           "-p", "max_update_lag:=0", "-p", "eval_episodes:=20", "-p", "eval_every:=4000",
-                           "-p", "dense_eval_until:=0", "-p", "checkpoint_every:=4000",
+                           "-p", f"run_dir:={run_dir}", "-p", "scripted_demos:=20", "-p", "total_steps:=2500",
+                           "-p", "max_update_lag:=0", "-p", "eval_episodes:=20", "-p", "eval_every:=2500",
+                           "-p", "dense_eval_until:=0", "-p", "checkpoint_every:=2500",
+                           "-p", "agent.start_steps:=500", "-p", "agent.td3.actor_warmup_updates:=500",
                            "-p", "agent.td3.actor_hidden:=[64, 64]", "-p", "agent.td3.critic_hidden:=[64, 64]",
                            "-p", "agent.discriminator.hidden:=[64, 64]")
     assert _wait_exit(learner, 400) == 0, learner.log()[-4000:]
     evals = _evaluations(run_dir)
-    assert [r["env_steps"] for r in evals] == [0, 4000]
+    assert [r["env_steps"] for r in evals] == [0, 2500]
     assert evals[0]["success_rate"] == 0.0
     assert evals[-1]["success_rate"] >= 0.5, [(r["env_steps"], r["success_rate"]) for r in evals]
 
