@@ -522,7 +522,10 @@ def combine(args: argparse.Namespace) -> int:
              f"offset, absorbing states, time limits as truncation, paper settings otherwise; evaluation "
              f"{p['eval_episodes']} noise-free episodes every {p['eval_every']} env steps; score 0 = random "
              f"policy, 1 = the expert (the demonstration file's provenance). BC: {p['bc_budget']} gradient steps on "
-             f"the same subsampled steps, drawn as a flat line at its final score. "
+             f"the same subsampled steps, drawn as a flat line at its final score. `td3`: TD3 alone on the "
+             f"task's own reward, no demonstrations, the same settings and evaluations (the learner's validation "
+             f"on the task): its lowest score after the first 0.9 says whether plain TD3's noise-free evaluations "
+             f"swing as DAC's do. "
              f"`imitation-gail` (and `-airl`, `-bc`): the imitation library (1.0.1) with PPO, its tuned settings and "
              f"`allow_variable_horizon=True`, on gymnasium 0.29's -v4 tasks (`benchmarks/imitation/run_imitation.py`)."]
     if carried:

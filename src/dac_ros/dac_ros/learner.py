@@ -10,8 +10,10 @@ episode ``k`` (counted over all simulators, in the order they start) resets with
 seed ``train_seed + k``; when the agent's environment steps pass the next
 evaluation point, every simulator finishes its training episode and then runs
 evaluation episodes (no exploration noise, ``evaluation=True`` in the reset,
-seeds ``eval_seed + i`` for ``i < eval_episodes``) until all are done;
-training then resumes. Evaluation steps never enter the replay buffer and
+seeds ``eval_seed + i`` for ``i < eval_episodes``) until all are done (or, with
+``eval_give_up``, until the success target is out of reach and those started are done);
+training then resumes, unless ``stop_confirm`` asks for the same policy on fresh layouts
+first (:func:`~dac_ros.core.training.confirmation_due`). Evaluation steps never enter the replay buffer and
 count no environment steps. Updates are booked by the agent's own schedule
 (after each episode, or per step) and run by the caller through
 :meth:`OnlineLearner.run_updates`; while more than ``max_update_lag`` are
