@@ -71,6 +71,11 @@ def plot_learning_curve(rows: Sequence[Mapping[str, Any]], path: Path, title: st
         ax.grid(alpha=0.3)
         if panel == "success":
             ax.plot(x, [r["success_rate"] for r in rows], marker=".")
+            cut = [(xi, r["success_rate"]) for xi, r in zip(x, rows) if "cut_after" in r]
+            if cut:   # evaluations that gave up (eval_give_up): their success is a lower bound
+                ax.plot(*zip(*cut), ls="none", marker="^", mfc="none", color="tab:blue",
+                        label="gave up: at least this")
+                ax.legend(fontsize=8)
             ax.set_ylim(-0.02, 1.02)
             ax.set(ylabel="evaluation success rate", xlabel=x_key.replace("_", " "))
             continue
