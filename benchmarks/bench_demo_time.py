@@ -55,13 +55,12 @@ def run_demo(out: Path, seed: int, threads: int, stop_rule: str) -> dict:
 def evaluation_steps(run_dir: Path) -> int:
     """Simulator steps the learner's evaluations took (repeated rows ran none; a row that gave up ran
     ``cut_after`` episodes)."""
-    episodes = json.loads((run_dir / "config.json").read_text())["loop"]["eval_episodes"]
-    steps = 0.0
-    for line in (run_dir / "metrics.jsonl").read_text().splitlines():
-        row = json.loads(line)
-        if row.get("kind") == "eval" and not row.get("repeated"):
-            steps += row["mean_length"] * row.get("cut_after", episodes)
-    return round(steps)
+    from dac_ros.core.training import LoopConfig, episodes_run
+    from dac_ros.run_dir import Run
+
+    run = Run(run_dir)
+    loop = LoopConfig(**run.settings()["loop"])
+    return round(sum(episodes_run(row, loop) * row["mean_length"] for row in run.evaluations()))
 
 
 def main() -> int:

@@ -87,20 +87,19 @@ def held_out(out: Path) -> dict[str, Any]:
 
 
 def summarise(out: Path) -> dict[str, Any]:
-    from dac_ros.core.training import LoopConfig, target_held
+    from dac_ros.core.training import LoopConfig, episodes_run, first_step_reaching, target_held
     from dac_ros.run_dir import Run
 
     run = Run(out)
     rows = run.rows()
     evals = [r for r in rows if r.get("kind") == "eval"]
     loop = LoopConfig(**run.settings()["loop"])
-    ran = [r for r in evals if not r.get("repeated")]
-    episodes = [r.get("cut_after", loop.eval_episodes) for r in ran]
+    episodes = [episodes_run(r, loop) for r in evals]
     times = [r["time"] for r in rows if "time" in r]
     return {"stop_step": evals[-1]["env_steps"], "stopped_early": target_held(evals, loop),
-            "evaluations": len(ran), "eval_episodes": int(sum(episodes)),
-            "eval_steps": round(sum(n * r["mean_length"] for n, r in zip(episodes, ran))),
-            "first_90": next((r["env_steps"] for r in evals if r["success_rate"] >= 0.9), None),
+            "evaluations": sum(n > 0 for n in episodes), "eval_episodes": sum(episodes),
+            "eval_steps": round(sum(n * r["mean_length"] for n, r in zip(episodes, evals))),
+            "first_90": first_step_reaching(evals, "success_rate", loop.stop_at_success),
             "wall_s": times[-1] - times[0], "held_out": held_out(out)["success_rate"]}
 
 

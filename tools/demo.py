@@ -123,6 +123,7 @@ def train(procs: Processes, args: argparse.Namespace, session: Path, run_dir: Pa
     from dac_ros.core.training import LoopConfig, episodes_note
     from dac_ros.run_dir import Run
 
+    confirm = "true" if args.stop_rule == "confirm" else "false"   # the rule's two learner settings
     procs.start("train_sim", "dac_kuka_sim", "kuka_sim", "mode:=lockstep", f"task:={args.task}",
                 f"seed:={args.seed}")
     learner = procs.start("dac_learner", "dac_ros", "dac_learner", "mode:=train", f"task:={args.task}",
@@ -133,8 +134,7 @@ def train(procs: Processes, args: argparse.Namespace, session: Path, run_dir: Pa
                           f"agent.expert_absorbing_weight:={float(args.absorbing_weight)}",
                           f"agent.idle_action:={float(args.idle_action)}",
                           f"stop_at_success:={float(args.stop_at_success)}", f"stop_patience:={args.stop_patience}",
-                          f"stop_confirm:={str(args.stop_rule == 'confirm').lower()}",
-                          f"eval_give_up:={str(args.stop_rule == 'confirm').lower()}",
+                          f"stop_confirm:={confirm}", f"eval_give_up:={confirm}",
                           f"threads:={args.threads}")
     run = Run(run_dir)
     seen = 0

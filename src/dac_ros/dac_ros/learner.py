@@ -56,7 +56,7 @@ import numpy as np
 
 from dac_ros.core.config import VARIANTS
 from dac_ros.core.device import THREADS_HELP
-from dac_ros.core.evaluation import cannot_reach, repeat_if_unchanged, version_field
+from dac_ros.core.evaluation import EvalResult, cannot_reach, repeat_if_unchanged, version_field
 from dac_ros.core.training import (LoopConfig, confirmation_due, confirming, first_eval_seed, give_up_below,
                                  next_eval_step, target_held)
 from dac_ros.liveness import Awaited, LivenessConfig, PeerGone, busy_gap
@@ -215,11 +215,8 @@ class EvaluationRounds:
     def close(self, env_steps: int, episodes: int, final: bool, policy_version: int | None = None) -> dict[str, Any]:
         """Sum the round up into its row; the next round is scheduled from ``env_steps``."""
         successes, returns, lengths = zip(*self.results)
-        cut = {} if len(successes) >= self.loop.eval_episodes else {"cut_after": len(successes)}
-        row = {"env_steps": env_steps, "episodes": episodes,
-               "success_rate": sum(successes) / self.loop.eval_episodes,
-               "mean_return": float(np.mean(returns)), "std_return": float(np.std(returns)),
-               "mean_length": float(np.mean(lengths)), **cut,
+        result = EvalResult.of(list(successes), list(returns), list(lengths), self.loop.eval_episodes)
+        row = {"env_steps": env_steps, "episodes": episodes, **result.as_dict(),
                **version_field(policy_version), **confirming(self.confirms)}
         return self._add(row, final)
 

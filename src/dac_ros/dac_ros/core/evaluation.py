@@ -30,6 +30,14 @@ class EvalResult:
     returns: list[float] = field(default_factory=list)
     cut_after: int | None = None
 
+    @classmethod
+    def of(cls, successes: list[bool], returns: list[float], lengths: list[int], episodes: int) -> EvalResult:
+        """The result of the episodes that ran (in order) of an evaluation of ``episodes``: fewer ran
+        when it gave up (``cut_after``)."""
+        r = np.asarray(returns, dtype=float)
+        return cls(sum(successes) / episodes, float(r.mean()), float(r.std()), float(np.mean(lengths)),
+                   list(returns), cut_after=None if len(returns) >= episodes else len(returns))
+
     def normalized_return(self, random_return: float | None, expert_return: float | None) -> float | None:
         """``(R - R_random) / (R_expert - R_random)``: 0 = random policy, 1 = expert (paper's score)."""
         if random_return is None or expert_return is None or expert_return == random_return:
@@ -66,9 +74,7 @@ def evaluate(env: Any, policy: Policy, episodes: int, seed: int, give_up_below: 
         returns.append(total)
         lengths.append(steps)
         successes.append(bool(info.get("success", False)))
-    r = np.asarray(returns)
-    return EvalResult(sum(successes) / episodes, float(r.mean()), float(r.std()), float(np.mean(lengths)),
-                      returns, cut_after=None if len(returns) == episodes else len(returns))
+    return EvalResult.of(successes, returns, lengths, episodes)
 
 
 def version_field(policy_version: int | None) -> dict[str, int]:

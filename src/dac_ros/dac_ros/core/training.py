@@ -127,20 +127,18 @@ class TrainingLoop:
         final = agent.env_steps >= self.cfg.total_steps
         row = None if final else repeat_if_unchanged(self.earlier + self.evaluations, policy_version,
                                                      agent.env_steps, agent.episodes)
-        k = 0
-        while True:
-            if row is None:
-                result = evaluate(self.eval_env, lambda o: agent.act(o, explore=False), self.cfg.eval_episodes,
-                                  first_eval_seed(k, self.cfg), give_up_below(self.cfg))
-                row = {"env_steps": agent.env_steps, "episodes": agent.episodes, **result.as_dict(),
-                       **version_field(policy_version), **confirming(k)}
+
+        def record(row: dict[str, Any]) -> list[dict[str, Any]]:
             self.evaluations.append(row)
             if self.on_eval:
                 self.on_eval(row)
-            k = 0 if final else confirmation_due(self.earlier + self.evaluations, self.cfg)
-            if not k:
-                return row
-            row = None
+            return self.earlier + self.evaluations
+
+        return evaluate_and_confirm(
+            lambda k: {"env_steps": agent.env_steps, "episodes": agent.episodes,
+                       **policy_evaluation(self.eval_env, agent, self.cfg, k), **version_field(policy_version),
+                       **confirming(k)},
+            record, self.cfg, final, first=row)
 
     def run(self) -> list[dict[str, Any]]:
         """Train until ``total_steps`` environment steps (counting those of a resumed agent), or until
@@ -187,18 +185,16 @@ def train_bc(agent: BCAgent, eval_env: Any, cfg: LoopConfig, on_eval: Callback |
     earlier = list(earlier_evaluations or [])
     rows: list[dict[str, Any]] = []
 
+    def record(row: dict[str, Any]) -> list[dict[str, Any]]:
+        rows.append(row)
+        if on_eval:
+            on_eval(row)
+        return earlier + rows
+
     def do_eval(stats: dict[str, float]) -> None:
-        k = 0
-        while True:
-            result = evaluate(eval_env, lambda o: agent.act(o, explore=False), cfg.eval_episodes,
-                              first_eval_seed(k, cfg), give_up_below(cfg))
-            row = {"env_steps": 0, "bc_steps": agent.steps, **result.as_dict(), **stats, **confirming(k)}
-            rows.append(row)
-            if on_eval:
-                on_eval(row)
-            k = 0 if agent.steps >= cfg.total_steps else confirmation_due(earlier + rows, cfg)
-            if not k:
-                return
+        evaluate_and_confirm(lambda k: {"env_steps": 0, "bc_steps": agent.steps,
+                                        **policy_evaluation(eval_env, agent, cfg, k), **stats, **confirming(k)},
+                             record, cfg, final=agent.steps >= cfg.total_steps)
 
     if agent.steps == 0:
         do_eval({})
@@ -209,6 +205,32 @@ def train_bc(agent: BCAgent, eval_env: Any, cfg: LoopConfig, on_eval: Callback |
             on_progress(agent.steps)
         do_eval(stats)
     return rows
+
+
+def policy_evaluation(env: Any, agent: Any, cfg: LoopConfig, k: int = 0) -> dict[str, Any]:
+    """``agent``'s noise-free policy on the ``k``-th evaluation's layouts (:func:`first_eval_seed`), giving
+    up as ``cfg.eval_give_up`` says: the keys of ``EvalResult.as_dict``."""
+    return evaluate(env, lambda o: agent.act(o, explore=False), cfg.eval_episodes, first_eval_seed(k, cfg),
+                    give_up_below(cfg)).as_dict()
+
+
+def evaluate_and_confirm(run: Callable[[int], dict[str, Any]], record: Callable[[dict[str, Any]], list[dict[str, Any]]],
+                         cfg: LoopConfig, final: bool, first: dict[str, Any] | None = None) -> dict[str, Any]:
+    """An evaluation, ``first`` or else ``run(0)``, then (with ``stop_confirm``, unless ``final``) the
+    confirming ones due after it, ``run(k)``, at once. ``record`` keeps a row and returns every row so far.
+    Returns the last row."""
+    row = run(0) if first is None else first
+    while True:
+        so_far = record(row)
+        k = 0 if final else confirmation_due(so_far, cfg)
+        if not k:
+            return row
+        row = run(k)
+
+
+def episodes_run(row: dict[str, Any], cfg: LoopConfig) -> int:
+    """The episodes an evaluation row ran: none when repeated, ``cut_after`` when it gave up."""
+    return 0 if row.get("repeated") else int(row.get("cut_after", cfg.eval_episodes))
 
 
 def confirming(k: int) -> dict[str, int]:
