@@ -36,6 +36,10 @@ from run_pool import run_all  # noqa: E402
 TASK = "KukaReach-v0"
 #: The idle threshold of the last variants (``--idle-action``), also in the demonstrations' note.
 HESITATION = 0.05
+#: A shorter random start: 500 uniformly random env steps and 500 critic updates before the first actor
+#: update, instead of 1000 and 1000 (a tenth of a 10k-step budget instead of a fifth).
+QUICK_START = ["--start-steps", "500", "--set", "agent.td3.actor_warmup_updates=500"]
+QUICK_START_NOTE = "500 random steps and 500 critic updates before the first actor update (not 1000 and 1000)"
 #: Variant name -> (dac_train flags, what it is).
 VARIANTS = {
     "paper": ([], "the paper's settings"),
@@ -47,6 +51,13 @@ VARIANTS = {
                                                     "--gradient-penalty", "1"],
                                                    "as the last, and the discriminator's gradient penalty 1 "
                                                    "instead of the paper's 10 (a sharper reward)"),
+    f"absorbing-weight-4-idle-{HESITATION}-start-500": (["--absorbing-weight", "4", "--idle-action", str(HESITATION),
+                                                       *QUICK_START],
+                                                      f"weighted 4, idle {HESITATION}, and {QUICK_START_NOTE}"),
+    f"absorbing-weight-4-idle-{HESITATION}-gp-1-start-500": (["--absorbing-weight", "4", "--idle-action",
+                                                            str(HESITATION), "--gradient-penalty", "1",
+                                                            *QUICK_START],
+                                                           f"weighted 4, idle {HESITATION}, gradient penalty 1, and {QUICK_START_NOTE}"),
 }
 PLOT = HERE / "plots" / "decay.png"
 PLOT_ABSORBING = HERE / "plots" / "decay_absorbing.png"
