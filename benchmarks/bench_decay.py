@@ -40,6 +40,9 @@ HESITATION = 0.05
 #: update, instead of 1000 and 1000 (a tenth of a 10k-step budget instead of a fifth).
 QUICK_START = ["--start-steps", "500", "--set", "agent.td3.actor_warmup_updates=500"]
 QUICK_START_NOTE = "500 random steps and 500 critic updates before the first actor update (not 1000 and 1000)"
+#: Larger idle thresholds: near the block the operator slows down (a careful final approach), and a
+#: policy that imitates it can stall a few centimetres short of the 5 cm the task needs.
+SLOW_APPROACH = (0.1, 0.2)
 #: Variant name -> (dac_train flags, what it is).
 VARIANTS = {
     "paper": ([], "the paper's settings"),
@@ -51,6 +54,10 @@ VARIANTS = {
                                                     "--gradient-penalty", "1"],
                                                    "as the last, and the discriminator's gradient penalty 1 "
                                                    "instead of the paper's 10 (a sharper reward)"),
+    **{f"absorbing-weight-4-idle-{slow}": (["--absorbing-weight", "4", "--idle-action", str(slow)],
+                                           f"weighted 4, and every step with no action component above {slow} "
+                                           "dropped (the operator's slow final approach too)")
+       for slow in SLOW_APPROACH},
     f"absorbing-weight-4-idle-{HESITATION}-start-500": (["--absorbing-weight", "4", "--idle-action", str(HESITATION),
                                                        *QUICK_START],
                                                       f"weighted 4, idle {HESITATION}, and {QUICK_START_NOTE}"),
