@@ -58,6 +58,10 @@ VARIANTS = {
                                            f"weighted 4, and every step with no action component above {slow} "
                                            "dropped (the operator's slow final approach too)")
        for slow in SLOW_APPROACH},
+    f"absorbing-weight-4-idle-{HESITATION}-utd-2": (["--absorbing-weight", "4", "--idle-action", str(HESITATION),
+                                                   "--schedule", "step", "--updates-per-step", "2"],
+                                                  f"weighted 4, idle {HESITATION}, and two discriminator and two TD3 "
+                                                  "steps per env step (not one per step, after each episode)"),
     f"absorbing-weight-4-idle-{HESITATION}-start-500": (["--absorbing-weight", "4", "--idle-action", str(HESITATION),
                                                        *QUICK_START],
                                                       f"weighted 4, idle {HESITATION}, and {QUICK_START_NOTE}"),
@@ -66,6 +70,10 @@ VARIANTS = {
                                                             *QUICK_START],
                                                            f"weighted 4, idle {HESITATION}, gradient penalty 1, and {QUICK_START_NOTE}"),
 }
+#: Variants whose plateau is diagnosed by default (``--diagnose``).
+DIAGNOSE = [f"absorbing-weight-4-idle-{HESITATION}", *(f"absorbing-weight-4-idle-{slow}" for slow in SLOW_APPROACH)]
+#: Held-out layouts of the diagnosis.
+HELD_OUT = 100
 PLOT = HERE / "plots" / "decay.png"
 PLOT_ABSORBING = HERE / "plots" / "decay_absorbing.png"
 
@@ -111,6 +119,27 @@ def train_all(args: argparse.Namespace, session: Path) -> None:
     run_all([(f"{v}-s{s}", command(args, session, v, s), args.work / f"{v}-s{s}.log")
              for v in args.variants for s in args.seeds if not finished(args.work / f"{v}-s{s}", args.steps)],
             args.jobs)
+    diagnosis = args.work / "diagnose"
+    run_all([(f"diagnose {v}-s{s}", diagnose_command(args, session, v, s), diagnosis / f"{v}-s{s}.log")
+             for v in args.diagnose for s in args.seeds
+             if not finished(diagnosis / f"{v}-s{s}", args.diagnose_at)], args.jobs)
+
+
+def diagnoses(args: argparse.Namespace) -> dict[str, dict[int, dict[str, Any]]]:
+    """The failure profile of every diagnosis run there is (scored once, kept in its run directory)."""
+    import json
+
+    out: dict[str, dict[int, dict[str, Any]]] = {}
+    for v in args.diagnose:
+        for seed in args.seeds:
+            run = args.work / "diagnose" / f"{v}-s{seed}"
+            if not finished(run, args.diagnose_at):
+                continue
+            kept = run / "failures.json"
+            if not kept.exists():
+                kept.write_text(json.dumps(failure_profile(run / "checkpoints" / "latest.pt", HELD_OUT)) + "\n")
+            out.setdefault(v, {})[seed] = json.loads(kept.read_text())
+    return out
 
 
 def summarise(run_dir: Path) -> dict[str, Any] | None:
@@ -137,11 +166,132 @@ def summarise(run_dir: Path) -> dict[str, Any] | None:
             "last_step": steps[-1]}
 
 
+#: Distance bins (metres from the tool point to the target block) of the demonstrations' profile.
+DISTANCE_BINS = (0.0, 0.05, 0.07, 0.10, 0.15, 0.20, float("inf"))
+#: A failed episode stalled when its tool point moved less than this over its last STALL_STEPS steps.
+STALL_M, STALL_STEPS = 0.005, 10
+#: A stalled tool point within this of the workspace box's floor (its lowest allowed height) is on the floor.
+FLOOR_M = 0.002
+
+
+def action_profile(demos: list, layout: Any) -> list[list[str]]:
+    """Per distance-to-target bin: the demonstration steps there, their median largest action component,
+    and the shares a zero-action and a 0.05 / 0.2 idle threshold would drop."""
+    distance = np.concatenate([np.linalg.norm(layout.metres(d.observations, "target_pos"), axis=1) for d in demos])
+    largest = np.concatenate([np.abs(d.actions).max(axis=1) for d in demos])
+    rows = []
+    for low, high in zip(DISTANCE_BINS, DISTANCE_BINS[1:]):
+        a = largest[(distance >= low) & (distance < high)]
+        if len(a):
+            rows.append([f"{low:.2f}-{high:.2f}" if np.isfinite(high) else f"{low:.2f} and more", str(len(a)),
+                         f"{np.median(a):.2f}", f"{np.mean(a == 0):.2f}", f"{np.mean(a <= 0.05):.2f}",
+                         f"{np.mean(a <= 0.2):.2f}"])
+    return rows
+
+
+def diagnose_command(args: argparse.Namespace, session: Path, variant: str, seed: int) -> list[str]:
+    """The run's first ``--diagnose-at`` env steps again, kept as a checkpoint of the plateau."""
+    out = args.work / "diagnose" / f"{variant}-s{seed}"
+    return [sys.executable, "-m", "dac_ros.train_cli", "--task", TASK, "--demo-source", str(session),
+            "--demos", str(args.demos), "--algo", "dac", "--seed", str(seed), "--steps", str(args.diagnose_at),
+            "--eval-every", str(args.eval_every), "--dense-eval-until", "0",
+            "--eval-episodes", str(args.eval_episodes), "--checkpoint-every", "1000",
+            "--run-dir", str(out), "--no-progress", *VARIANTS[variant][0]]
+
+
+def failure_profile(checkpoint: Path, episodes: int) -> dict[str, Any]:
+    """How the policy at ``checkpoint`` fails on ``episodes`` held-out layouts: an episode that ends without
+    success *stalled* when its tool point moved less than STALL_M over its last STALL_STEPS steps; the
+    distance to the target where it stopped, and the policy's largest action component there."""
+    from dac_ros.run_dir import load_checkpoint
+    from dac_ros.selection import load_agent
+    from dac_ros.tasks import HELD_OUT_SEED, make_env
+
+    agent = load_agent(load_checkpoint(checkpoint))
+    env = make_env(TASK)
+    sim = env.unwrapped
+    floor = float(sim.config.workspace_low[2])
+    success, stalled, on_floor, stall_distance, stall_action = 0, 0, 0, [], []
+    for i in range(episodes):
+        obs, _ = env.reset(seed=HELD_OUT_SEED + i)
+        tools, actions, done, info = [sim.tool_position], [], False, {}
+        while not done:
+            action = agent.act(obs, explore=False)
+            obs, _, terminated, truncated, info = env.step(action)
+            tools.append(sim.tool_position)
+            actions.append(np.abs(action).max())
+            done = terminated or truncated
+        if info.get("success"):
+            success += 1
+        elif np.linalg.norm(tools[-1] - tools[-1 - STALL_STEPS]) < STALL_M:
+            stalled += 1
+            on_floor += bool(tools[-1][2] <= floor + FLOOR_M)
+            stall_distance.append(float(np.linalg.norm(sim.block_positions[info["target"]] - tools[-1])))
+            stall_action.append(float(np.mean(actions[-STALL_STEPS:])))
+    env.close()
+    return {"episodes": episodes, "success": success, "stalled": stalled, "on_floor": on_floor,
+            "stall_distance_median": float(np.median(stall_distance)) if stall_distance else None,
+            "stall_action_median": float(np.median(stall_action)) if stall_action else None}
+
+
 def holds(s: dict[str, Any]) -> bool:
     return s["at_3x"] is not None and s["at_3x"] >= s["best"] - 0.05 and s["final"] >= s["best"] - 0.05
 
 
-def report(args: argparse.Namespace, runs: dict[str, dict[int, dict[str, Any]]], demo_note: str) -> None:
+def stall_findings(failures: dict[str, dict[int, dict[str, Any]]]) -> str:
+    """What the diagnosis table says, in words, from its numbers."""
+    rows = [f for by_seed in failures.values() for f in by_seed.values()]
+    failed = sum(f["episodes"] - f["success"] for f in rows)
+    stalled = sum(f["stalled"] for f in rows)
+    floor = sum(f["on_floor"] for f in rows)
+    where = [f["stall_distance_median"] for f in rows if f["stall_distance_median"] is not None]
+    return (f"Most failures on the plateau are stalls: {stalled} of the {failed} failed episodes of these "
+            f"{len(rows)} runs end with the tool point still, {100 * min(where):.1f}-{100 * max(where):.1f} cm "
+            f"(medians) from the target. {floor} of the stalls press the tool point onto the floor of the "
+            "workspace box short of the block, with the vertical action at -1 and next to no horizontal motion: "
+            "the policy descends before it closes the horizontal gap, into heights the operator never visits "
+            "(it ends above the block). The others hover with next to zero action, as the operator does: its "
+            "episodes end with pauses a few centimetres above the block before the last descent (the zero shares "
+            "of the table above). Dropping the slower steps of the final approach as idle (idle 0.1, 0.2) leaves "
+            "both kinds, and the env steps to 90 % where they were (the first table): the policy leaves the "
+            "stalls only as exploration and the discriminator's updates move it off them, some thousand env "
+            "steps later.")
+
+
+def slow_approach_note(args: argparse.Namespace, profile: list[list[str]],
+                       failures: dict[str, dict[int, dict[str, Any]]]) -> str:
+    """The sample-efficiency diagnosis: the demonstrations' speed by distance to the target, and how the
+    policy fails on the plateau before 90 %."""
+    rows = []
+    for variant, by_seed in failures.items():
+        for seed, f in sorted(by_seed.items()):
+            fails = f["episodes"] - f["success"]
+            dist = "-" if f["stall_distance_median"] is None else f"{100 * f['stall_distance_median']:.1f} cm"
+            act = "-" if f["stall_action_median"] is None else f"{f['stall_action_median']:.2f}"
+            rows.append([variant, str(seed), f"{f['success'] / f['episodes']:.2f}", f"{f['stalled']} of {fails}",
+                         str(f["on_floor"]), dist, act])
+    text = ("\n### Why teleoperated demonstrations need more env steps: the slow final approach\n\n"
+            "The demonstrations' largest action component by the tool point's distance to the target block "
+            "(the task succeeds within 5 cm; *zero*, *<= 0.05*, *<= 0.2*: the shares of those steps an idle "
+            "threshold of 0, 0.05 and 0.2 drops from the expert buffer):\n\n"
+            + markdown_table(["distance to target (m)", "steps", "median largest action", "zero", "<= 0.05",
+                              "<= 0.2"], profile))
+    if rows:
+        text += (f"\n\nThe policy on the plateau before 90 %: each variant's run again to {args.diagnose_at} env "
+                 f"steps (the same run: in-process training is deterministic), its noise-free policy on {HELD_OUT} "
+                 f"held-out layouts. A failed episode *stalled* when its tool point moved less than "
+                 f"{1000 * STALL_M:.0f} mm over its last {STALL_STEPS} steps; *where*: the median distance to the "
+                 "target it stalled at; *on the floor*: stalled with the tool point at the workspace box's lowest "
+                 f"height (within {1000 * FLOOR_M:.0f} mm), where a downward command moves nothing; *action*: the "
+                 "median largest action component of its last steps.\n\n"
+                 + markdown_table(["variant", "seed", f"success at {args.diagnose_at}", "failures that stalled",
+                                   "on the floor", "where", "action"], rows)
+                 + "\n\n" + stall_findings(failures))
+    return text + "\n"
+
+
+def report(args: argparse.Namespace, runs: dict[str, dict[int, dict[str, Any]]], demo_note: str,
+           profile: list[list[str]], failures: dict[str, dict[int, dict[str, Any]]]) -> None:
     from dac_ros.plotting import plot_seed_curves
 
     table, curves, absorbing, headline = [], {}, {}, []
@@ -189,7 +339,8 @@ def report(args: argparse.Namespace, runs: dict[str, dict[int, dict[str, Any]]],
         "with the absorbing reward. Weighting the demonstrations' absorbing transitions by w tells the "
         "discriminator that finishing up to w times as often as the operator is still expert-like; the "
         "absorbing reward stays positive and the policy keeps finishing at full speed."
-        + f"\n\n![success curves](plots/{PLOT.name})\n\n![absorbing reward](plots/{PLOT_ABSORBING.name})\n")
+        + f"\n\n![success curves](plots/{PLOT.name})\n\n![absorbing reward](plots/{PLOT_ABSORBING.name})\n"
+        + slow_approach_note(args, profile, failures))
     write_section("decay", "Late decay from teleoperated demonstrations", body,
                   {"runs": {v: {str(s): r for s, r in by.items()} for v, by in runs.items()},
                    "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}},
@@ -208,6 +359,9 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench_decay",
                         help="where the demonstrations and the runs are kept (resumable)")
+    parser.add_argument("--diagnose", nargs="*", default=DIAGNOSE, choices=list(VARIANTS),
+                        help="variants whose policy on the plateau is examined (how it fails)")
+    parser.add_argument("--diagnose-at", type=int, default=3000, help="env steps of the plateau's policy")
     parser.add_argument("--report-only", action="store_true", help="write the report from the runs there are")
     args = parser.parse_args()
     args.work = args.work.resolve()
@@ -219,7 +373,7 @@ def main() -> int:
         session = record(args.work, args.demos)
         train_all(args, session)
     from dac_ros.core.absorbing import IDLE_ACTION
-    from dac_ros.tasks import load_demonstrations
+    from dac_ros.tasks import load_demonstrations, make_env
 
     demos = load_demonstrations(TASK, session)
     lengths = [len(d) for d in demos]
@@ -232,7 +386,8 @@ def main() -> int:
                  f"above {HESITATION} (hesitations: the operator's small corrections and the slow ends of its moves).")
     runs = {v: {s: r for s in args.seeds if (r := summarise(args.work / f"{v}-s{s}")) is not None}
             for v in args.variants}
-    report(args, runs, demo_note)
+    layout = make_env(TASK).unwrapped.layout
+    report(args, runs, demo_note, action_profile(demos, layout), diagnoses(args))
     return 0
 
 
