@@ -10,8 +10,9 @@ policy it stops on is on layouts that chose nothing.
    at most 10,000 env steps) under each stop rule, one process per run (resumable: a finished
    run is kept): ``in-a-row`` (3 evaluations 500 env steps apart, on the same layouts) and
    ``confirm`` (``--stop-confirm --eval-give-up``: one policy on 3 disjoint sets of layouts,
-   back to back, and an evaluation ends once 0.9 is out of reach). In-process, a seed trains
-   identically under both rules until its first evaluation at 0.9: only the rule differs.
+   back to back, and an evaluation ends once 0.9 is out of reach) and ``confirm-0.95`` (the same
+   at 0.95: does a higher target make the deployed policy's held-out success safe?). In-process, a
+   seed trains identically under every rule until its first evaluation at 0.9: only the rule differs.
 3. Scores the policy each run stopped on (``latest.pt``) on 100 held-out layouts
    (``dac_ros.tasks.HELD_OUT_SEED``), which neither training nor its evaluations saw.
 
@@ -41,7 +42,10 @@ from run_pool import run_all  # noqa: E402
 
 TASK = "KukaReach-v0"
 #: Rule name -> its dac_train flags.
-RULES = {"in-a-row": [], "confirm": ["--stop-confirm", "--eval-give-up"]}
+RULES = {"in-a-row": [], "confirm": ["--stop-confirm", "--eval-give-up"],
+         "confirm-0.95": ["--stop-confirm", "--eval-give-up", "--stop-at-success", "0.95"]}
+#: The success the first column times every rule to.
+FIRST = 0.9
 #: make demo's learner settings (tools/demo.py's defaults).
 SETTINGS = ["--absorbing-weight", "4", "--idle-action", "0.05", "--steps", "10000", "--eval-every", "500",
             "--dense-eval-every", "0", "--eval-episodes", "30", "--stop-at-success", "0.9", "--stop-patience", "3",
@@ -99,7 +103,7 @@ def summarise(out: Path) -> dict[str, Any]:
     return {"stop_step": evals[-1]["env_steps"], "stopped_early": target_held(evals, loop),
             "evaluations": sum(n > 0 for n in episodes), "eval_episodes": sum(episodes),
             "eval_steps": round(sum(n * r["mean_length"] for n, r in zip(episodes, evals))),
-            "first_90": first_step_reaching(evals, "success_rate", loop.stop_at_success),
+            "first_90": first_step_reaching(evals, "success_rate", FIRST),
             "wall_s": times[-1] - times[0], "held_out": held_out(out)["success_rate"]}
 
 
@@ -130,11 +134,14 @@ def main() -> int:
     med = lambda xs: float(np.median(xs))  # noqa: E731
     fmt = lambda rule, key: ", ".join(f"{runs[rule, s][key]:.2f}" for s in args.seeds)  # noqa: E731
     steps, evals, wall = ratio("stop_step"), ratio("eval_steps"), ratio("wall_s")
+    higher = [runs["confirm-0.95", s]["stop_step"] / runs["confirm", s]["stop_step"] for s in args.seeds]
     findings = (
         f"Per seed, in-a-row against confirm: env steps trained {med(steps):.2f}x (median; range "
         f"{min(steps):.2f}-{max(steps):.2f}), evaluation steps {med(evals):.2f}x ({min(evals):.2f}-{max(evals):.2f}), "
         f"wall time {med(wall):.2f}x ({min(wall):.2f}-{max(wall):.2f}). Held-out success of the policy each stopped "
-        f"on: confirm {fmt('confirm', 'held_out')}; in-a-row {fmt('in-a-row', 'held_out')}.")
+        f"on: confirm {fmt('confirm', 'held_out')}; in-a-row {fmt('in-a-row', 'held_out')}. Confirm at 0.95 "
+        f"against at 0.9: env steps trained {med(higher):.2f}x (median; range {min(higher):.2f}-{max(higher):.2f}), "
+        f"held-out success {fmt('confirm-0.95', 'held_out')}.")
     body = (
         f"Command: `python benchmarks/bench_stop_rule.py --seeds {' '.join(map(str, args.seeds))}` (one `dac_train` "
         f"process per run, one at a time, one torch thread). {args.demos} novice demonstrations recorded once "
@@ -143,6 +150,7 @@ def main() -> int:
         "steps). `in-a-row`: 3 evaluations in a row, 500 env steps apart, on the same 30 layouts. `confirm` "
         "(`--stop-confirm --eval-give-up`, `make demo`'s rule): an evaluation at 0.9 or more is followed at once by "
         "the same policy on 30 fresh layouts, then 30 more, and an evaluation gives up once 0.9 is out of reach. "
+        "`confirm-0.95`: the same at 0.95 (29 of 30 on each of the three sets). "
         "A seed trains identically under both rules until its first evaluation at 0.9. *evaluation steps*: "
         "simulator steps the evaluations took; *wall s*: the run's first to last metrics row; *held-out*: the "
         f"policy the run stopped on (`latest.pt`) on {HELD_OUT} held-out layouts.\n\n"
@@ -152,7 +160,8 @@ def main() -> int:
     write_section("stop_rule", "The early stop: confirming on fresh layouts against evaluations in a row", body,
                   {"runs": {f"{rule}-s{seed}": r for (rule, seed), r in runs.items()}},
                   headline=f"in-a-row trains {med(steps):.2f}x the env steps of confirm (median); held-out "
-                           f"confirm {fmt('confirm', 'held_out')}, in-a-row {fmt('in-a-row', 'held_out')}")
+                           f"confirm {fmt('confirm', 'held_out')}, in-a-row {fmt('in-a-row', 'held_out')}, "
+                           f"confirm-0.95 {fmt('confirm-0.95', 'held_out')}")
     print(body)
     return 0
 
