@@ -34,6 +34,8 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(ROOT / "tools"))
+from demo import STOP_AT_SUCCESS  # noqa: E402
 from report import markdown_table, write_section  # noqa: E402
 
 #: The issue's goal for ``make demo`` after set-up, seconds.
@@ -116,11 +118,13 @@ def main() -> int:
         f"{' '.join(map(str, args.threads))} --stop-rules {' '.join(args.stop_rules)}` (`tools/demo.py --seed s "
         "--threads t --stop-rule r`, what `make demo` runs after set-up, one run at a time, alternating, with "
         "nothing else running; its defaults otherwise: 20 novice demonstrations recorded in realtime, DAC over ROS "
-        "for up to 10,000 env steps with the early stop at 0.9 on 30 layouts, 3 in a row, the deployed checkpoint "
+        f"for up to 10,000 env steps with the early stop at {STOP_AT_SUCCESS} on 30 layouts, 3 in a row, the deployed "
+        "checkpoint "
         "chosen on 50 validation layouts and tested on 50 held-out ones). `threads`: the learner's torch threads "
         "(0: one per core, `make demo`'s default). Stop rule `in-a-row`: 3 evaluations 500 env steps apart; "
-        "`confirm` (`make demo`'s default): an evaluation at 0.9 or more is followed at once by two of the same "
-        "policy on fresh layouts, and an evaluation gives up once it can no longer reach 0.9 (the learner's "
+        f"`confirm` (`make demo`'s default): an evaluation at {STOP_AT_SUCCESS} or more is followed at once by two of "
+        f"the same policy on fresh layouts, and an evaluation gives up once it can no longer reach {STOP_AT_SUCCESS} "
+        "(the learner's "
         "`stop_confirm` and `eval_give_up`). Wall times in seconds, one run each; evaluation steps: the "
         "simulator steps of the learner's evaluations; ms per env step: the training stage's wall time over the "
         "env steps it trained (evaluations included).\n\n"

@@ -13,7 +13,7 @@ are in ``<out>/logs``):
    bags as demonstrations); the learner evaluates without noise as it goes and
    exits at the step budget, or sooner once ``--stop-patience`` evaluations in a
    row (3, of ``--eval-episodes`` layouts each) reach ``--stop-at-success``
-   (0.9): with ``--stop-rule confirm`` (the default) one policy on 3 disjoint
+   (0.95): with ``--stop-rule confirm`` (the default) one policy on 3 disjoint
    sets of layouts, evaluated back to back, an evaluation giving up once it can
    no longer reach the target; leaving ``<out>/run`` (config, metrics,
    checkpoints, learning curve);
@@ -201,6 +201,10 @@ def rollout_gif(agent, task: str, path: Path, episodes: int, seed: int) -> dict:
     return {"episodes": episodes, "successes": successes, "frames": len(frames)}
 
 
+#: The evaluation success that ends training early (``--stop-at-success``).
+STOP_AT_SUCCESS = 0.95
+
+
 def _interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
@@ -226,8 +230,10 @@ def main() -> int:
                              "late decay)")
     parser.add_argument("--eval-every", type=int, default=500, help="environment steps between evaluations")
     loop_fields = LoopConfig.__dataclass_fields__
-    parser.add_argument("--stop-at-success", type=float, default=0.9,
-                        help=loop_fields["stop_at_success"].metadata["help"] + "; the learner's stop_at_success")
+    parser.add_argument("--stop-at-success", type=float, default=STOP_AT_SUCCESS,
+                        help=loop_fields["stop_at_success"].metadata["help"] + "; the learner's stop_at_success "
+                             "(0.95, not 0.9: a policy that only just passes 0.9 can come out below it on the "
+                             "held-out layouts; benchmarks/REPORT.md, the early stop)")
     parser.add_argument("--stop-patience", type=int, default=LoopConfig.stop_patience,
                         help=loop_fields["stop_patience"].metadata["help"])
     parser.add_argument("--stop-rule", choices=("confirm", "in-a-row"), default="confirm",
