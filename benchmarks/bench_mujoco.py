@@ -506,6 +506,33 @@ def remaining(found: dict[str, dict[str, list[dict[str, Any]]]], tasks: tuple[st
     return todo
 
 
+#: The TD3 paper's figures (Fujimoto et al. 2018, table 1: the maximum average return over 10 trials of
+#: 1M env steps, MuJoCo -v1 tasks), beside which each expert made here is read.
+TD3_PAPER = {"HalfCheetah-v5": "9637 ± 859", "Hopper-v5": "3564 ± 115", "Walker2d-v5": "4683 ± 540",
+             "Ant-v5": "4372 ± 1000"}
+
+
+def experts_table(data: Path) -> str:
+    """The experts behind the demonstration files in ``data``: how long each trained, its return over the
+    file's trajectories, the random policy's, and the TD3 paper's figure for the task."""
+    from dac_ros.demo_files import read_provenance
+
+    rows = []
+    for npz in sorted(data.glob("*.npz")):
+        prov = read_provenance(npz)
+        expert = prov["expert"]
+        rows.append([prov["task"], f"{expert['trained_env_steps'] // 1000}k",
+                     f"{expert['checkpoint_env_steps'] // 1000}k",
+                     f"{prov['expert_return_mean']:.0f} ± {prov['expert_return_std']:.0f} ({prov['trajectories']})",
+                     f"{prov['random_return_mean']:.0f}", TD3_PAPER.get(prov["task"], "-")])
+    return ("The experts (`benchmarks/mujoco_experts.py`, the project's TD3 with the TD3 paper's settings, on the "
+            "task's own reward) behind the demonstration files in `data/mujoco/`: *checkpoint* is the evaluation the "
+            "trajectories were rolled out from (its best); *return* is over the file's trajectories; the TD3 "
+            "paper's figure is the maximum average return over 10 trials of 1M env steps on the -v1 tasks.\n\n"
+            + report.markdown_table(["task", "trained env steps", "checkpoint", "expert return (trajectories)",
+                                     "random policy", "TD3 paper, 1M env steps"], rows))
+
+
 def combine(args: argparse.Namespace) -> int:
     out = use_report_dir(args.report_dir)
     found = collect(args.runs, args.data)
@@ -530,6 +557,7 @@ def combine(args: argparse.Namespace) -> int:
              f"`allow_variable_horizon=True`, on gymnasium 0.29's -v4 tasks (`benchmarks/imitation/run_imitation.py`)."]
     if carried:
         parts.append(carried_note(carried, "benchmarks/results/records/bench_mujoco/"))
+    parts.append(experts_table(args.data))
     for task in sorted(found):
         parts.append(f"### {task}\n\n" + task_table(found[task]))
     scale = _scale_table(found)
