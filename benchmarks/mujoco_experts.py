@@ -10,9 +10,12 @@ demonstration files made from them.
 it. Settings are the TD3 paper's (Fujimoto et al. 2018): 400-300 networks, Adam 1e-3 with no
 learning-rate decay, batch 100, exploration N(0, 0.1), 10,000 uniformly random start steps,
 updates after each episode; the environment's reward. Evaluation: 10 noise-free episodes every
-10,000 env steps. ``export`` rolls out the best checkpoint without noise and writes trajectories
-of up to 1,000 steps as a compressed ``.npz`` (plain arrays; loaded with ``allow_pickle=False``)
-with a ``.json`` provenance file: command, seed, revision, expert and random-policy return.
+10,000 env steps. ``export`` rolls out the best checkpoint without noise and writes the
+trajectories that run to the 1,000-step time limit as a compressed ``.npz`` (plain arrays; loaded
+with ``allow_pickle=False``) with a ``.json`` provenance file: command, seed, revision, expert and
+random-policy return (over the kept trajectories), and the reset seeds of any rollout that fell
+(skipped: a demonstration that ends in a fall would teach the discriminator that falling is
+expert-like).
 """
 from __future__ import annotations
 
@@ -132,8 +135,13 @@ def export(args: argparse.Namespace) -> int:
     checkpoint = path / "checkpoints" / "best.pt"
     agent = DACAgent.from_state_dict(torch.load(checkpoint, weights_only=True))
     env = make_env(args.task, {})
-    episodes, returns = [], []
-    for i in range(args.trajectories):
+    episodes, returns, fell = [], [], []
+    i = -1
+    while len(episodes) < args.trajectories:
+        i += 1
+        if i >= 4 * args.trajectories:
+            raise SystemExit(f"export: only {len(episodes)} of {4 * args.trajectories} rollouts ran to the time "
+                             f"limit; the expert at {checkpoint} falls too often to demonstrate")
         obs, _ = env.reset(seed=args.demo_seed + i)
         rows: dict[str, list] = {k: [] for k in ("observations", "actions", "next_observations", "rewards")}
         done, term, trunc = False, False, False
@@ -143,6 +151,11 @@ def export(args: argparse.Namespace) -> int:
             for k, v in zip(rows, (obs, action, nxt, reward)):
                 rows[k].append(v)
             obs, done = nxt, term or trunc
+        if term:   # it fell: not a demonstration of the task (its absorbing state would read as expert-like)
+            fell.append(args.demo_seed + i)
+            print(f"rollout {i}: fell after {len(rows['rewards'])} steps (return {sum(rows['rewards']):.1f}); "
+                  "skipped", flush=True)
+            continue
         episodes.append(Episode(*(np.asarray(rows[k], dtype=np.float32) for k in ("observations", "actions",
                                                                                  "next_observations")),
                                 terminated=bool(term), truncated=bool(trunc),
@@ -168,7 +181,8 @@ def export(args: argparse.Namespace) -> int:
         "command": f"python benchmarks/mujoco_experts.py export --task {args.task} --seed {args.seed} "
                    f"--trajectories {args.trajectories} --demo-seed {args.demo_seed}"
                    + ("" if args.out == DATA else f" --out {args.out}"),
-        "demo_reset_seeds": [args.demo_seed, args.demo_seed + args.trajectories - 1],
+        "demo_reset_seeds": [args.demo_seed, args.demo_seed + i],
+        "skipped_falls": fell,
         "revision": revision, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
     }
     target.with_suffix(".json").write_text(json.dumps(provenance, indent=2) + "\n")
