@@ -524,13 +524,15 @@ def experts_table(data: Path) -> str:
         rows.append([prov["task"], f"{expert['trained_env_steps'] // 1000}k",
                      f"{expert['checkpoint_env_steps'] // 1000}k",
                      f"{prov['expert_return_mean']:.0f} ± {prov['expert_return_std']:.0f} ({prov['trajectories']})",
-                     f"{prov['random_return_mean']:.0f}", TD3_PAPER.get(prov["task"], "-")])
+                     str(len(prov.get("skipped_falls", []))), f"{prov['random_return_mean']:.0f}",
+                     TD3_PAPER.get(prov["task"], "-")])
     return ("The experts (`benchmarks/mujoco_experts.py`, the project's TD3 with the TD3 paper's settings, on the "
             "task's own reward) behind the demonstration files in `data/mujoco/`: *checkpoint* is the evaluation the "
-            "trajectories were rolled out from (its best); *return* is over the file's trajectories; the TD3 "
+            "trajectories were rolled out from (its best); *return* is over the file's trajectories, which all run "
+            "to the 1000-step time limit; *falls skipped*: rollouts that fell first and are not in the file; the TD3 "
             "paper's figure is the maximum average return over 10 trials of 1M env steps on the -v1 tasks.\n\n"
             + report.markdown_table(["task", "trained env steps", "checkpoint", "expert return (trajectories)",
-                                     "random policy", "TD3 paper, 1M env steps"], rows))
+                                     "falls skipped", "random policy", "TD3 paper, 1M env steps"], rows))
 
 
 def combine(args: argparse.Namespace) -> int:
