@@ -62,6 +62,12 @@ VARIANTS = {
                                                    "--schedule", "step", "--updates-per-step", "2"],
                                                   f"weighted 4, idle {HESITATION}, and two discriminator and two TD3 "
                                                   "steps per env step (not one per step, after each episode)"),
+    **{f"absorbing-weight-4-idle-{HESITATION}-noise-{noise}": (["--absorbing-weight", "4", "--idle-action",
+                                                               str(HESITATION), "--set",
+                                                               f"agent.td3.exploration_noise={noise}"],
+                                                              f"weighted 4, idle {HESITATION}, and exploration noise "
+                                                              f"{noise} (TD3: 0.1), to leave the stalls sooner")
+       for noise in (0.2, 0.3)},
     f"absorbing-weight-4-idle-{HESITATION}-start-500": (["--absorbing-weight", "4", "--idle-action", str(HESITATION),
                                                        *QUICK_START],
                                                       f"weighted 4, idle {HESITATION}, and {QUICK_START_NOTE}"),
