@@ -68,6 +68,10 @@ VARIANTS = {
                                                               f"weighted 4, idle {HESITATION}, and exploration noise "
                                                               f"{noise} (TD3: 0.1), to leave the stalls sooner")
        for noise in (0.2, 0.3)},
+    f"absorbing-weight-4-idle-{HESITATION}-norm-obs": (["--absorbing-weight", "4", "--idle-action", str(HESITATION),
+                                                      "--normalize-obs"],
+                                                     f"weighted 4, idle {HESITATION}, and observations standardised "
+                                                     "with the demonstrations' statistics (Orsini et al. 2021)"),
     f"absorbing-weight-4-idle-{HESITATION}-start-500": (["--absorbing-weight", "4", "--idle-action", str(HESITATION),
                                                        *QUICK_START],
                                                       f"weighted 4, idle {HESITATION}, and {QUICK_START_NOTE}"),
