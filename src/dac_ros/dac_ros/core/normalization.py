@@ -13,13 +13,20 @@ class ObservationNormalizer:
     The indicator column is left alone and absorbing states stay all zeros, so
     ``s_a`` keeps its meaning after normalisation.
 
+    An entry whose std is below ``min_std`` (one the demonstrations hold constant, such as the
+    tool's orientation on the Kuka tasks) is only centred, not scaled: dividing by a near-zero std
+    would turn a millimetre of drift in the policy's own data into a feature that tells it from the
+    expert at a glance.
+
     Args:
         mean, std: ``(obs_dim,)`` statistics of the raw (unwrapped) observations.
+        min_std: the std below which an entry is left unscaled.
     """
 
     def __init__(self, mean: np.ndarray, std: np.ndarray, min_std: float = 1e-3):
         self.mean = np.asarray(mean, dtype=np.float32)
-        self.std = np.maximum(np.asarray(std, dtype=np.float32), min_std)
+        std = np.asarray(std, dtype=np.float32)
+        self.std = np.where(std < min_std, np.float32(1.0), std).astype(np.float32)
 
     @classmethod
     def from_transitions(cls, transitions: Transitions) -> "ObservationNormalizer":
