@@ -43,41 +43,36 @@ QUICK_START_NOTE = "500 random steps and 500 critic updates before the first act
 #: Larger idle thresholds: near the block the operator slows down (a careful final approach), and a
 #: policy that imitates it can stall a few centimetres short of the 5 cm the task needs.
 SLOW_APPROACH = (0.1, 0.2)
+#: make demo's settings for teleoperated demonstrations, the base of the later variants.
+TELEOP = ["--absorbing-weight", "4", "--idle-action", str(HESITATION)]
 #: Variant name -> (dac_train flags, what it is).
 VARIANTS = {
     "paper": ([], "the paper's settings"),
     "absorbing-weight-4": (["--absorbing-weight", "4"], "the demonstrations' absorbing transitions weighted 4"),
-    f"absorbing-weight-4-idle-{HESITATION}": (["--absorbing-weight", "4", "--idle-action", str(HESITATION)],
+    f"absorbing-weight-4-idle-{HESITATION}": (TELEOP,
                                               f"weighted 4, and steps with no action component above {HESITATION} "
                                               "dropped as idle (hesitations)"),
-    f"absorbing-weight-4-idle-{HESITATION}-gp-1": (["--absorbing-weight", "4", "--idle-action", str(HESITATION),
-                                                    "--gradient-penalty", "1"],
+    f"absorbing-weight-4-idle-{HESITATION}-gp-1": ([*TELEOP, "--gradient-penalty", "1"],
                                                    "as the last, and the discriminator's gradient penalty 1 "
                                                    "instead of the paper's 10 (a sharper reward)"),
     **{f"absorbing-weight-4-idle-{slow}": (["--absorbing-weight", "4", "--idle-action", str(slow)],
                                            f"weighted 4, and every step with no action component above {slow} "
                                            "dropped (the operator's slow final approach too)")
        for slow in SLOW_APPROACH},
-    f"absorbing-weight-4-idle-{HESITATION}-utd-2": (["--absorbing-weight", "4", "--idle-action", str(HESITATION),
-                                                   "--schedule", "step", "--updates-per-step", "2"],
+    f"absorbing-weight-4-idle-{HESITATION}-utd-2": ([*TELEOP, "--schedule", "step", "--updates-per-step", "2"],
                                                   f"weighted 4, idle {HESITATION}, and two discriminator and two TD3 "
                                                   "steps per env step (not one per step, after each episode)"),
-    **{f"absorbing-weight-4-idle-{HESITATION}-noise-{noise}": (["--absorbing-weight", "4", "--idle-action",
-                                                               str(HESITATION), "--set",
+    **{f"absorbing-weight-4-idle-{HESITATION}-noise-{noise}": ([*TELEOP, "--set",
                                                                f"agent.td3.exploration_noise={noise}"],
                                                               f"weighted 4, idle {HESITATION}, and exploration noise "
                                                               f"{noise} (TD3: 0.1), to leave the stalls sooner")
        for noise in (0.2, 0.3)},
-    f"absorbing-weight-4-idle-{HESITATION}-norm-obs": (["--absorbing-weight", "4", "--idle-action", str(HESITATION),
-                                                      "--normalize-obs"],
+    f"absorbing-weight-4-idle-{HESITATION}-norm-obs": ([*TELEOP, "--normalize-obs"],
                                                      f"weighted 4, idle {HESITATION}, and observations standardised "
                                                      "with the demonstrations' statistics (Orsini et al. 2021)"),
-    f"absorbing-weight-4-idle-{HESITATION}-start-500": (["--absorbing-weight", "4", "--idle-action", str(HESITATION),
-                                                       *QUICK_START],
+    f"absorbing-weight-4-idle-{HESITATION}-start-500": ([*TELEOP, *QUICK_START],
                                                       f"weighted 4, idle {HESITATION}, and {QUICK_START_NOTE}"),
-    f"absorbing-weight-4-idle-{HESITATION}-gp-1-start-500": (["--absorbing-weight", "4", "--idle-action",
-                                                            str(HESITATION), "--gradient-penalty", "1",
-                                                            *QUICK_START],
+    f"absorbing-weight-4-idle-{HESITATION}-gp-1-start-500": ([*TELEOP, "--gradient-penalty", "1", *QUICK_START],
                                                            f"weighted 4, idle {HESITATION}, gradient penalty 1, and {QUICK_START_NOTE}"),
 }
 #: Variants whose plateau is diagnosed by default (``--diagnose``).
@@ -113,26 +108,26 @@ def finished(run_dir: Path, steps: int) -> bool:
     return bool(evals) and evals[-1]["env_steps"] >= steps
 
 
-def command(args: argparse.Namespace, session: Path, variant: str, seed: int) -> list[str]:
-    run_dir = args.work / f"{variant}-s{seed}"
+def command(args: argparse.Namespace, session: Path, variant: str, seed: int, run_dir: Path,
+            steps: int) -> list[str]:
+    """``dac_train`` for ``variant`` and ``seed`` into ``run_dir`` up to ``steps`` (resumed if it has a checkpoint)."""
     if (run_dir / "checkpoints" / "latest.pt").exists():
-        return [sys.executable, "-m", "dac_ros.train_cli", "--resume", str(run_dir), "--steps", str(args.steps),
+        return [sys.executable, "-m", "dac_ros.train_cli", "--resume", str(run_dir), "--steps", str(steps),
                 "--no-progress"]
     return [sys.executable, "-m", "dac_ros.train_cli", "--task", TASK, "--demo-source", str(session),
-            "--demos", str(args.demos), "--algo", "dac", "--seed", str(seed), "--steps", str(args.steps),
+            "--demos", str(args.demos), "--algo", "dac", "--seed", str(seed), "--steps", str(steps),
             "--eval-every", str(args.eval_every), "--dense-eval-until", "0",
             "--eval-episodes", str(args.eval_episodes), "--checkpoint-every", "1000",
             "--run-dir", str(run_dir), "--no-progress", *VARIANTS[variant][0]]
 
 
 def train_all(args: argparse.Namespace, session: Path) -> None:
-    run_all([(f"{v}-s{s}", command(args, session, v, s), args.work / f"{v}-s{s}.log")
-             for v in args.variants for s in args.seeds if not finished(args.work / f"{v}-s{s}", args.steps)],
-            args.jobs)
-    diagnosis = args.work / "diagnose"
-    run_all([(f"diagnose {v}-s{s}", diagnose_command(args, session, v, s), diagnosis / f"{v}-s{s}.log")
-             for v in args.diagnose for s in args.seeds
-             if not finished(diagnosis / f"{v}-s{s}", args.diagnose_at)], args.jobs)
+    """Every variant's runs, then the diagnosed variants' runs again to ``--diagnose-at`` env steps (the
+    plateau's policy, kept as its own checkpoint under ``diagnose/``)."""
+    for names, folder, steps in ((args.variants, args.work, args.steps),
+                                 (args.diagnose, args.work / "diagnose", args.diagnose_at)):
+        run_all([(f"{v}-s{s}", command(args, session, v, s, folder / f"{v}-s{s}", steps), folder / f"{v}-s{s}.log")
+                 for v in names for s in args.seeds if not finished(folder / f"{v}-s{s}", steps)], args.jobs)
 
 
 def diagnoses(args: argparse.Namespace) -> dict[str, dict[int, dict[str, Any]]]:
@@ -197,16 +192,6 @@ def action_profile(demos: list, layout: Any) -> list[list[str]]:
                          f"{np.median(a):.2f}", f"{np.mean(a == 0):.2f}", f"{np.mean(a <= 0.05):.2f}",
                          f"{np.mean(a <= 0.2):.2f}"])
     return rows
-
-
-def diagnose_command(args: argparse.Namespace, session: Path, variant: str, seed: int) -> list[str]:
-    """The run's first ``--diagnose-at`` env steps again, kept as a checkpoint of the plateau."""
-    out = args.work / "diagnose" / f"{variant}-s{seed}"
-    return [sys.executable, "-m", "dac_ros.train_cli", "--task", TASK, "--demo-source", str(session),
-            "--demos", str(args.demos), "--algo", "dac", "--seed", str(seed), "--steps", str(args.diagnose_at),
-            "--eval-every", str(args.eval_every), "--dense-eval-until", "0",
-            "--eval-episodes", str(args.eval_episodes), "--checkpoint-every", "1000",
-            "--run-dir", str(out), "--no-progress", *VARIANTS[variant][0]]
 
 
 def failure_profile(checkpoint: Path, episodes: int) -> dict[str, Any]:
