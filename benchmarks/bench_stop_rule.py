@@ -6,8 +6,9 @@ policy it stops on is on layouts that chose nothing.
 1. Records 20 Kuka-Reach demonstrations with the synthetic operator (novice preset) through the
    real nodes, once, as ``make demo`` does (``bench_decay.record``), into ``<work>/demos``.
 2. Trains DAC on them with ``dac_train`` and ``make demo``'s learner settings (absorbing weight
-   4, idle action 0.05, 30 evaluation layouts every 500 env steps, stop at 0.9 with patience 3,
-   at most 10,000 env steps) under each stop rule, one process per run (resumable: a finished
+   4, idle action 0.05, 30 evaluation layouts every 500 env steps, stop with patience 3 at 0.9
+   unless the rule says otherwise, at most 10,000 env steps) under each stop rule, one process
+   per run (resumable: a finished
    run is kept): ``in-a-row`` (3 evaluations 500 env steps apart, on the same layouts) and
    ``confirm`` (``--stop-confirm --eval-give-up``: one policy on 3 disjoint sets of layouts,
    back to back, and an evaluation ends once 0.9 is out of reach) and ``confirm-0.95`` (the same
@@ -42,11 +43,11 @@ from run_pool import run_all  # noqa: E402
 
 TASK = "KukaReach-v0"
 #: Rule name -> its dac_train flags.
-RULES = {"in-a-row": [], "confirm": ["--stop-confirm", "--eval-give-up"],
-         "confirm-0.95": ["--stop-confirm", "--eval-give-up", "--stop-at-success", "0.95"]}
+CONFIRM = ["--stop-confirm", "--eval-give-up"]
+RULES = {"in-a-row": [], "confirm": CONFIRM, "confirm-0.95": [*CONFIRM, "--stop-at-success", "0.95"]}
 #: The success the first column times every rule to.
 FIRST = 0.9
-#: make demo's learner settings (tools/demo.py's defaults).
+#: make demo's learner settings (tools/demo.py's defaults), with the stop at 0.9 that the rules vary.
 SETTINGS = ["--absorbing-weight", "4", "--idle-action", "0.05", "--steps", "10000", "--eval-every", "500",
             "--dense-eval-every", "0", "--eval-episodes", "30", "--stop-at-success", "0.9", "--stop-patience", "3",
             "--checkpoint-every", "1000"]
@@ -146,12 +147,12 @@ def main() -> int:
         f"Command: `python benchmarks/bench_stop_rule.py --seeds {' '.join(map(str, args.seeds))}` (one `dac_train` "
         f"process per run, one at a time, one torch thread). {args.demos} novice demonstrations recorded once "
         "through the nodes; DAC in-process with `make demo`'s learner settings (absorbing weight 4, idle action "
-        "0.05, 30 noise-free layouts every 500 env steps, stop at 0.9 with patience 3, at most 10,000 env "
+        "0.05, 30 noise-free layouts every 500 env steps, stop with patience 3 at 0.9 unless the rule says otherwise, at most 10,000 env "
         "steps). `in-a-row`: 3 evaluations in a row, 500 env steps apart, on the same 30 layouts. `confirm` "
-        "(`--stop-confirm --eval-give-up`, `make demo`'s rule): an evaluation at 0.9 or more is followed at once by "
+        "(`--stop-confirm --eval-give-up`): an evaluation at 0.9 or more is followed at once by "
         "the same policy on 30 fresh layouts, then 30 more, and an evaluation gives up once 0.9 is out of reach. "
-        "`confirm-0.95`: the same at 0.95 (29 of 30 on each of the three sets). "
-        "A seed trains identically under both rules until its first evaluation at 0.9. *evaluation steps*: "
+        "`confirm-0.95` (`make demo`'s rule): the same at 0.95 (29 of 30 on each of the three sets). "
+        "A seed trains identically under every rule until its first evaluation at 0.9. *evaluation steps*: "
         "simulator steps the evaluations took; *wall s*: the run's first to last metrics row; *held-out*: the "
         f"policy the run stopped on (`latest.pt`) on {HELD_OUT} held-out layouts.\n\n"
         + markdown_table(["seed", "rule", "first evaluation at 0.9", "stopped at env step", "evaluations",

@@ -136,12 +136,10 @@ def export(args: argparse.Namespace) -> int:
     agent = DACAgent.from_state_dict(torch.load(checkpoint, weights_only=True))
     env = make_env(args.task, {})
     episodes, returns, fell = [], [], []
-    i = -1
-    while len(episodes) < args.trajectories:
-        i += 1
-        if i >= 4 * args.trajectories:
-            raise SystemExit(f"export: only {len(episodes)} of {4 * args.trajectories} rollouts ran to the time "
-                             f"limit; the expert at {checkpoint} falls too often to demonstrate")
+    attempts = 4 * args.trajectories
+    for i in range(attempts):
+        if len(episodes) == args.trajectories:
+            break
         obs, _ = env.reset(seed=args.demo_seed + i)
         rows: dict[str, list] = {k: [] for k in ("observations", "actions", "next_observations", "rewards")}
         done, term, trunc = False, False, False
@@ -162,6 +160,10 @@ def export(args: argparse.Namespace) -> int:
                                 rewards=np.asarray(rows["rewards"], dtype=np.float32)))
         returns.append(float(np.sum(rows["rewards"])))
         print(f"trajectory {i}: {len(rows['rewards'])} steps, return {returns[-1]:.1f}", flush=True)
+    if len(episodes) < args.trajectories:
+        raise SystemExit(f"export: only {len(episodes)} of {attempts} rollouts ran to the time limit; the expert "
+                         f"at {checkpoint} falls too often to demonstrate")
+    last_seed = args.demo_seed + len(episodes) + len(fell) - 1
     lengths = np.array([len(e) for e in episodes], dtype=np.int64)
     target = write_npz_demonstrations(args.out / f"{args.task}.npz", episodes)
     rand = evaluate(env, random_policy(env.action_space.shape[0], args.demo_seed), 10, args.demo_seed)
@@ -181,7 +183,7 @@ def export(args: argparse.Namespace) -> int:
         "command": f"python benchmarks/mujoco_experts.py export --task {args.task} --seed {args.seed} "
                    f"--trajectories {args.trajectories} --demo-seed {args.demo_seed}"
                    + ("" if args.out == DATA else f" --out {args.out}"),
-        "demo_reset_seeds": [args.demo_seed, args.demo_seed + i],
+        "demo_reset_seeds": [args.demo_seed, last_seed],
         "skipped_falls": fell,
         "revision": revision, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
     }

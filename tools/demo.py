@@ -41,6 +41,8 @@ from pathlib import Path
 from node_processes import ROOT, ros2run, stop
 
 
+#: The evaluation success that ends training early (``--stop-at-success``).
+STOP_AT_SUCCESS = 0.95
 #: synthetic_teleop settings of each operator. ``novice`` is the node's default (slow moves,
 #: a detour toward a wrong block in 15% of episodes, a pause in 25% of moves); ``practised``
 #: moves faster, without detours and rarely pauses.
@@ -199,10 +201,6 @@ def rollout_gif(agent, task: str, path: Path, episodes: int, seed: int) -> dict:
     images = [Image.fromarray(f) for f in frames]
     images[0].save(path, save_all=True, append_images=images[1:], duration=100, loop=0)
     return {"episodes": episodes, "successes": successes, "frames": len(frames)}
-
-
-#: The evaluation success that ends training early (``--stop-at-success``).
-STOP_AT_SUCCESS = 0.95
 
 
 def _interrupt(signum: int, frame: object) -> None:
