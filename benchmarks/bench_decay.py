@@ -74,6 +74,10 @@ VARIANTS = {
                                                       f"weighted 4, idle {HESITATION}, and {QUICK_START_NOTE}"),
     f"absorbing-weight-4-idle-{HESITATION}-gp-1-start-500": ([*TELEOP, "--gradient-penalty", "1", *QUICK_START],
                                                            f"weighted 4, idle {HESITATION}, gradient penalty 1, and {QUICK_START_NOTE}"),
+    f"absorbing-weight-4-idle-{HESITATION}-states": ([*TELEOP, "--set", "agent.discriminator.inputs=states"],
+                                                   f"weighted 4, idle {HESITATION}, and the state-only discriminator "
+                                                   "D(s, s'): a downward command at the floor moves nothing and "
+                                                   "scores as standing still"),
 }
 #: Variants whose plateau is diagnosed by default (``--diagnose``).
 DIAGNOSE = [f"absorbing-weight-4-idle-{HESITATION}", *(f"absorbing-weight-4-idle-{slow}" for slow in SLOW_APPROACH)]

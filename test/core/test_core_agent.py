@@ -222,9 +222,12 @@ def test_the_mlp_discriminator_was_called_gail_and_old_files_still_load(demos, t
     assert restored.update(2) == agent.update(2)
 
 
-def test_the_closed_form_discriminator_step_is_autograds(demos):
-    """The hand-written gradients of the MLP discriminator's step equal those of autograd (to rounding)."""
-    agents = [DACAgent(4, 2, SMALL, demos, seed=3) for _ in range(2)]
+@pytest.mark.parametrize("inputs", ["state-action", "states"])
+def test_the_closed_form_discriminator_step_is_autograds(demos, inputs):
+    """The hand-written gradients of the MLP discriminator's step equal those of autograd (to rounding),
+    on D(s, a) and on the state-only D(s, s')."""
+    config = dataclasses.replace(SMALL, discriminator=dataclasses.replace(SMALL.discriminator, inputs=inputs))
+    agents = [DACAgent(4, 2, config, demos, seed=3) for _ in range(2)]
     for agent in agents:
         fill(agent, 40)
     closed, auto = (a.reward_model for a in agents)
@@ -239,3 +242,21 @@ def test_the_closed_form_discriminator_step_is_autograds(demos):
     for p, q in zip(closed.network.parameters(), auto.network.parameters()):
         assert p.grad is not None and p.grad.abs().sum() > 0
         torch.testing.assert_close(p.grad, q.grad)
+
+
+def test_the_state_only_discriminator_is_blind_to_the_action(demos):
+    """D(s, s') scores a transition by where it went: a different action with the same next state
+    gets the same logit, a different next state does not (D(s, a) is the other way round)."""
+    config = dataclasses.replace(SMALL, discriminator=dataclasses.replace(SMALL.discriminator, inputs="states"))
+    agent = DACAgent(4, 2, config, demos, seed=0)
+    fill(agent, 40)
+    agent.update(20)
+    batch = agent.replay.sample(16)
+    model = agent.reward_model
+    other_action = batch._replace(act=-batch.act)
+    other_next = batch._replace(next_obs=batch.next_obs + 0.3)
+    torch.testing.assert_close(model.logits(other_action), model.logits(batch))
+    assert (model.logits(other_next) - model.logits(batch)).abs().max() > 1e-3
+    paper = DACAgent(4, 2, SMALL, demos, seed=0).reward_model
+    torch.testing.assert_close(paper.logits(other_next), paper.logits(batch))
+    assert (paper.logits(other_action) - paper.logits(batch)).abs().max() > 1e-3

@@ -18,6 +18,7 @@ from dac_ros.settings import all_positive, documented, non_negative, one_of, pos
 
 RewardKind = Literal["dac", "gail", "logd", "env"]
 DiscriminatorKind = Literal["mlp", "airl", "fixed"]
+DiscriminatorInputs = Literal["state-action", "states"]
 Schedule = Literal["episode", "step"]
 
 
@@ -58,6 +59,11 @@ class DiscriminatorConfig:
     kind: DiscriminatorKind = documented("mlp", "mlp: D(s, a), an MLP as in GAIL (the paper's); airl: g(s) + gamma h(s') "
                                          "- h(s) (Fu et al.); fixed: untrained, outputs 0.5 everywhere (ablation)",
                                          check=one_of("mlp", "airl", "fixed"))
+    inputs: DiscriminatorInputs = documented("state-action", "what the mlp discriminator judges: state-action = D(s, a) "
+                                             "(the paper's); states = D(s, s'), where a step went rather than "
+                                             "what was commanded (state-only, as GAIfO, Torabi et al. 2018): a "
+                                             "command that a limit stops scores as standing still",
+                                             check=one_of("state-action", "states"))
     hidden: tuple[int, ...] = documented((100, 100), "discriminator MLP hidden sizes, tanh (paper: 2x100 as in GAIL; the "
                                              "authors' code used 256-256)", check=all_positive)
     lr: float = documented(1e-3, "discriminator Adam learning rate (paper: 1e-3)", check=positive)

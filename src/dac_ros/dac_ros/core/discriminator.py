@@ -33,8 +33,9 @@ class AdversarialReward:
                  device: torch.device | str = "cpu"):
         disc = config.discriminator
         self.reward_kind, self.absorbing, self.penalty = config.reward, config.absorbing, disc.gradient_penalty
+        extra = {"inputs": disc.inputs} if disc.kind == "mlp" else {}
         self.network = DISCRIMINATORS[disc.kind](obs_dim, act_dim, disc.hidden, generator,
-                                                 config.td3.gamma).to(device)
+                                                 config.td3.gamma, **extra).to(device)
         params = list(self.network.parameters())
         self.optimizer = adam(params, disc.lr) if params else None
         #: Train the MLP discriminator with its hand-written gradients (same step as autograd's, faster).
@@ -75,8 +76,9 @@ class AdversarialReward:
         """
         assert self.optimizer is not None, "a fixed discriminator does not train"
         if self.closed_form:
-            mixed = losses.interpolate([expert.obs_act], [policy.obs_act], alpha)[0]
-            loss, gp, e, p = self.network.loss_gradients_(torch.cat([policy.obs_act, expert.obs_act, mixed]),
+            policy_x, expert_x = self.network.input_of(policy), self.network.input_of(expert)
+            mixed = losses.interpolate([expert_x], [policy_x], alpha)[0]
+            loss, gp, e, p = self.network.loss_gradients_(torch.cat([policy_x, expert_x, mixed]),
                                                           policy.obs.shape[0], expert.weights, self.penalty)
         else:
             total, loss, gp, e, p = self.autograd_losses(policy, expert, alpha)
@@ -89,7 +91,7 @@ class AdversarialReward:
     def autograd_losses(self, policy: Batch, expert: Batch, alpha: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """``(total, GAN loss, penalty, mean expert logit, mean policy logit)`` of one step, by autograd
         (scalars; only ``total`` carries a gradient). The penalty is taken over the inputs the logit
-        depends on (the network's ``penalty_inputs``: ``(s, a)``, or ``(s, s')`` for AIRL), jointly."""
+        depends on (the network's ``penalty_inputs``: ``(s, a)``, or ``(s, s')`` for AIRL and the state-only MLP), jointly."""
         lam, fields = self.penalty, self.network.penalty_inputs
         gp = torch.zeros((), device=policy.obs.device)
         policy_logits, expert_logits = self.logits(policy), self.logits(expert)

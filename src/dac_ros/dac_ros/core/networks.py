@@ -14,6 +14,8 @@ import torch.nn.functional as F
 from torch import nn
 from torch.optim.adam import adam as adam_update
 
+from dac_ros.core.buffers import Batch
+
 
 class LeanAdam(torch.optim.Adam):
     """torch's Adam, stepped through its functional form (``torch.optim.adam.adam``) once its state
@@ -217,20 +219,31 @@ def _accumulate(grads: dict[nn.Parameter, torch.Tensor], param: nn.Parameter, gr
 
 
 class MLPDiscriminator(nn.Module):
-    """GAIL's discriminator ``D(s, a) = sigmoid(logit)``, a tanh MLP; logit ``(B,)``, high means expert-like."""
+    """GAIL's discriminator ``D(s, a) = sigmoid(logit)``, a tanh MLP; logit ``(B,)``, high means expert-like.
 
-    #: The inputs the logit depends on (the gradient penalty is taken over them).
-    penalty_inputs = ("obs", "act")
+    With ``inputs="states"`` it is ``D(s, s')`` instead: the same MLP on the state and the next
+    state, blind to the action.
+    """
 
     def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int], generator: torch.Generator,
-                 gamma: float = 0.99):
+                 gamma: float = 0.99, inputs: str = "state-action"):
         super().__init__()
-        self.mlp = orthogonal_init_(MLP(obs_dim + act_dim, hidden, 1, nn.Tanh, generator), generator)
+        #: The batch fields the logit depends on, in input order (the gradient penalty is taken over them).
+        self.penalty_inputs = ("obs", "act") if inputs == "state-action" else ("obs", "next_obs")
+        width = obs_dim + (act_dim if inputs == "state-action" else obs_dim)
+        self.mlp = orthogonal_init_(MLP(width, hidden, 1, nn.Tanh, generator), generator)
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor | None = None,
                 next_weight: torch.Tensor | None = None) -> torch.Tensor:
-        """``obs (B, obs_dim)``, ``act (B, act_dim)`` -> logits ``(B,)``; ``next_*`` are ignored."""
-        return self.mlp(torch.cat([obs, act], dim=-1)).squeeze(-1)
+        """``obs (B, obs_dim)`` and ``act (B, act_dim)`` (or ``next_obs (B, obs_dim)``) -> logits ``(B,)``."""
+        second = act if self.penalty_inputs[1] == "act" else next_obs
+        return self.mlp(torch.cat([obs, second], dim=-1)).squeeze(-1)
+
+    def input_of(self, batch: Batch) -> torch.Tensor:
+        """The MLP's input rows of a batch: ``[obs, act]`` (a view, no copy) or ``[obs, next_obs]``."""
+        if self.penalty_inputs[1] == "act":
+            return batch.obs_act
+        return torch.cat([batch.obs, batch.next_obs], dim=-1)
 
     def logits_with_input_grad(self, x: torch.Tensor, n_grad: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Logits of ``x = [obs, act]`` ``(N, in)`` -> ``(N,)``, and ``d logit / d x`` of the last
