@@ -43,6 +43,8 @@ QUICK_START_NOTE = "500 random steps and 500 critic updates before the first act
 #: Larger idle thresholds: near the block the operator slows down (a careful final approach), and a
 #: policy that imitates it can stall a few centimetres short of the 5 cm the task needs.
 SLOW_APPROACH = (0.1, 0.2)
+#: Behavioural-cloning steps of the actor before the first env step (``agent.bc_pretrain_steps``).
+BC_START = 2000
 #: make demo's settings for teleoperated demonstrations, the base of the later variants.
 TELEOP = ["--absorbing-weight", "4", "--idle-action", str(HESITATION)]
 #: Variant name -> (dac_train flags, what it is).
@@ -78,6 +80,10 @@ VARIANTS = {
                                                    f"weighted 4, idle {HESITATION}, and the state-only discriminator "
                                                    "D(s, s'): a downward command at the floor moves nothing and "
                                                    "scores as standing still"),
+    f"absorbing-weight-4-idle-{HESITATION}-bc-{BC_START}": ([*TELEOP, "--set", f"agent.bc_pretrain_steps={BC_START}"],
+                                                          f"weighted 4, idle {HESITATION}, and the actor cloned from "
+                                                          f"the demonstrations for {BC_START} steps first; it explores "
+                                                          "from the first env step instead of uniformly at random"),
 }
 #: Variants whose plateau is diagnosed by default (``--diagnose``).
 DIAGNOSE = [f"absorbing-weight-4-idle-{HESITATION}", *(f"absorbing-weight-4-idle-{slow}" for slow in SLOW_APPROACH)]

@@ -28,13 +28,14 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 import torch
 
-from dac_ros.core.absorbing import Transitions, absorbing_state, add_indicator, expert_transitions, wrap_arrays
+from dac_ros.core.absorbing import ABSORBING, Transitions, absorbing_state, add_indicator, expert_transitions, wrap_arrays
 from dac_ros.core.buffers import TransitionBuffer
 from dac_ros.core.checkpoint import agent_state, load_agent_state
 from dac_ros.core.config import AgentConfig
 from dac_ros.core.device import resolve_device
 from dac_ros.core.discriminator import AdversarialReward
 from dac_ros.core.episodes import Episode
+from dac_ros.core.networks import adam
 from dac_ros.core.normalization import ObservationNormalizer
 from dac_ros.core.td3 import TD3
 
@@ -146,6 +147,24 @@ class DACAgent:
         if old is not None:
             self.expert.load_state_dict({"data": old, "next": kept, "capacity": self.expert.capacity})
         self.expert.add(data)
+        if first and cfg.bc_pretrain_steps > 0:
+            self._pretrain_actor(cfg.bc_pretrain_steps)
+
+    def _pretrain_actor(self, steps: int) -> None:
+        """``steps`` behavioural-cloning steps of the actor (and its target) on the expert buffer's
+        ordinary rows (absorbing ones have no action to copy), with an Adam of its own."""
+        rows = self.expert.all()
+        keep = rows.masks != ABSORBING
+        obs, actions = rows.obs[keep].to(self.device), rows.act[keep].to(self.device)
+        actor, n = self.td3.actor, self.config.td3.batch_size
+        optimizer = adam(list(actor.parameters()), self.config.td3.actor_lr)
+        for _ in range(steps):
+            index = torch.randint(obs.shape[0], (n,), generator=self.generator).to(self.device)
+            loss = (actor(obs[index]) - actions[index]).pow(2).sum(dim=1).mean()
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+        self.td3.actor_target.load_state_dict(actor.state_dict())
 
     def observe(self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, terminated: bool,
                 truncated: bool, reward: float = 0.0) -> None:
@@ -204,9 +223,11 @@ class DACAgent:
 
         With ``explore``: uniformly random during the first ``start_steps`` environment
         steps and until the actor's first update (see ``actor_warmup_updates``), then the
-        policy plus ``N(0, exploration_noise)``, clipped.
+        policy plus ``N(0, exploration_noise)``, clipped; an actor pretrained by cloning
+        (``bc_pretrain_steps``) explores that way from the start.
         """
-        if explore and (self.env_steps < self.config.start_steps or self.actor_steps == 0):
+        random_start = self.env_steps < self.config.start_steps or self.actor_steps == 0
+        if explore and random_start and self.config.bc_pretrain_steps == 0:
             return self.rng.uniform(-1.0, 1.0, self.act_dim).astype(np.float32)
         wrapped = add_indicator(np.asarray(obs, np.float32)[None])
         if self.normalizer is not None:

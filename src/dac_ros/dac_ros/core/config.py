@@ -97,6 +97,11 @@ class AgentConfig:
     normalize_observations: bool = documented(False, "standardise observations with the expert's mean and std (Orsini "
                                              "et al. 2021); off in the paper")
     start_steps: int = documented(1000, "uniformly random exploration steps before training starts (paper: 1000)", check=non_negative)
+    bc_pretrain_steps: int = documented(0, "behavioural-cloning steps of the actor on the demonstrations before the "
+                                           "first env step (minibatches of td3.batch_size, Adam at td3.actor_lr); the "
+                                           "actor then explores with its own actions plus noise from the start, not "
+                                           "uniformly at random (start_steps and actor_warmup_updates still delay "
+                                           "the updates); 0: the paper's random start", check=non_negative)
     schedule: Schedule = documented("episode", "episode: after each episode, as many discriminator then TD3 steps as "
                                        "it had steps (paper); step: updates_per_step of each per env step")
     updates_per_step: float = documented(1.0, "with schedule=step: discriminator and TD3 steps per environment step", check=positive)
