@@ -260,3 +260,31 @@ def test_the_state_only_discriminator_is_blind_to_the_action(demos):
     paper = DACAgent(4, 2, SMALL, demos, seed=0).reward_model
     torch.testing.assert_close(paper.logits(other_next), paper.logits(batch))
     assert (paper.logits(other_action) - paper.logits(batch)).abs().max() > 1e-3
+
+
+def test_a_cloned_actor_acts_like_the_demonstrations_from_the_first_step(demos):
+    """bc_pretrain_steps: before any env step the actor already reaches the toy goal most of the time
+    (the untrained one never does), and exploring uses it (plus noise) instead of uniform draws."""
+    def successes(agent: DACAgent) -> int:
+        env, reached = PointReach(), 0
+        for episode in range(20):
+            obs, _ = env.reset(seed=100 + episode)
+            for _ in range(100):
+                obs, _, terminated, truncated, _ = env.step(agent.act(obs, explore=False))
+                if terminated or truncated:
+                    break
+            reached += int(terminated)
+        return reached
+
+    cloned = DACAgent(4, 2, dataclasses.replace(SMALL, bc_pretrain_steps=500), demos, seed=0)
+    plain = DACAgent(4, 2, SMALL, demos, seed=0)
+    assert successes(cloned) >= 10 and successes(plain) == 0
+    assert cloned.env_steps == 0 and cloned.actor_steps == 0
+    probe = np.full(4, 0.3, np.float32)
+    greedy = cloned.act(probe, explore=False)
+    noise = SMALL.td3.exploration_noise
+    explored = np.stack([cloned.act(probe, explore=True) for _ in range(200)])
+    assert np.abs(explored.mean(axis=0) - greedy).max() < 3 * noise / np.sqrt(200) + 0.02
+    assert explored.std(axis=0).max() < 2 * noise          # uniform draws in [-1, 1] have std 0.58
+    wrapped = torch.from_numpy(np.append(probe, 0.0).astype(np.float32)[None])
+    np.testing.assert_array_equal(cloned.td3.actor_target(wrapped).detach().numpy()[0], greedy)   # targets too
