@@ -28,6 +28,7 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 import torch
 
+from dac_ros.core import losses
 from dac_ros.core.absorbing import ABSORBING, Transitions, absorbing_state, add_indicator, expert_transitions, wrap_arrays
 from dac_ros.core.buffers import TransitionBuffer
 from dac_ros.core.checkpoint import agent_state, load_agent_state
@@ -160,7 +161,7 @@ class DACAgent:
         optimizer = adam(list(actor.parameters()), self.config.td3.actor_lr)
         for _ in range(steps):
             index = torch.randint(obs.shape[0], (n,), generator=self.generator).to(self.device)
-            loss = (actor(obs[index]) - actions[index]).pow(2).sum(dim=1).mean()
+            loss = losses.cloning_loss(actor(obs[index]), actions[index])
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()

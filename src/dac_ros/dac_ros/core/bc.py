@@ -6,6 +6,7 @@ from typing import Any, Sequence
 import numpy as np
 import torch
 
+from dac_ros.core import losses
 from dac_ros.core.absorbing import add_indicator, expert_transitions
 from dac_ros.core.config import BCConfig
 from dac_ros.core.episodes import Episode
@@ -63,7 +64,7 @@ class BCAgent:
         total = 0.0
         for _ in range(num_updates):
             index = torch.randint(len(self.obs), (self.config.batch_size,), generator=self.generator)
-            loss = (self.actor(self.obs[index]) - self.actions[index]).pow(2).sum(dim=1).mean()
+            loss = losses.cloning_loss(self.actor(self.obs[index]), self.actions[index])
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             self.optimizer.step()

@@ -75,6 +75,11 @@ def actor_loss(q1: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
     return -(q1 * w).sum() / w.sum().clamp(min=1.0)
 
 
+def cloning_loss(actions: torch.Tensor, expert_actions: torch.Tensor) -> torch.Tensor:
+    """Behavioural cloning: the squared action error ``(B, act_dim)`` summed over components, mean over rows."""
+    return (actions - expert_actions).pow(2).sum(dim=1).mean()
+
+
 def reward_from_logits(logits: torch.Tensor, kind: str) -> torch.Tensor:
     """Per-transition reward ``(B,)`` from discriminator logits ``(B,)`` (``D = sigmoid(logit)``).
 
