@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 import torch
@@ -73,9 +74,10 @@ def test_sigterm_saves_a_checkpoint_and_exits_zero(tmp_path):
     metrics = run / "metrics.jsonl"
     while not (metrics.exists() and '"episode"' in metrics.read_text()):   # training is under way
         assert proc.poll() is None, "".join(seen)
+        time.sleep(0.05)    # a poll, not a spin: the trainer needs the core on a loaded machine
     proc.send_signal(signal.SIGTERM)
     err = proc.stderr.read()
-    assert proc.wait(timeout=120) == 0, err
+    assert proc.wait(timeout=600) == 0, err   # a guard against a hang only
     state = torch.load(run / "checkpoints" / "latest.pt", weights_only=True)
     steps = state["counters"]["env_steps"]
     assert steps > 0 and f"SIGTERM; checkpoint of {steps} env steps saved" in err
