@@ -84,6 +84,11 @@ VARIANTS = {
                                                           f"weighted 4, idle {HESITATION}, and the actor cloned from "
                                                           f"the demonstrations for {BC_START} steps first; it explores "
                                                           "from the first env step instead of uniformly at random"),
+    f"absorbing-weight-4-idle-{HESITATION}-bc-{BC_START}-td3bc": ([*TELEOP, "--set", f"agent.bc_pretrain_steps={BC_START}",
+                                                                 "--set", "agent.td3.bc_weight=0.4"],
+                                                                f"as the last, and TD3+BC's actor loss (cloning weight "
+                                                                "0.4), which keeps the cloned policy through the "
+                                                                "first actor updates"),
 }
 #: Variants whose plateau is diagnosed by default (``--diagnose``).
 DIAGNOSE = [f"absorbing-weight-4-idle-{HESITATION}", *(f"absorbing-weight-4-idle-{slow}" for slow in SLOW_APPROACH)]

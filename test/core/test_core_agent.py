@@ -288,3 +288,28 @@ def test_a_cloned_actor_acts_like_the_demonstrations_from_the_first_step(demos):
     assert explored.std(axis=0).max() < 2 * noise          # uniform draws in [-1, 1] have std 0.58
     wrapped = torch.from_numpy(np.append(probe, 0.0).astype(np.float32)[None])
     np.testing.assert_array_equal(cloned.td3.actor_target(wrapped).detach().numpy()[0], greedy)   # targets too
+
+
+def test_the_cloning_term_pulls_the_actor_to_the_demonstrations_the_same_however_batches_are_scored(demos):
+    """td3.bc_weight: the actor's loss gains TD3+BC's cloning term, so after the same updates its actions
+    are nearer the demonstrations' than without it; scoring the TD3 batches together or one by one
+    still gives the same networks, bit for bit."""
+    def trained(bc_weight: float, scored_together: int) -> DACAgent:
+        td3 = dataclasses.replace(SMALL.td3, bc_weight=bc_weight, actor_warmup_updates=0)
+        agent = DACAgent(4, 2, dataclasses.replace(SMALL, td3=td3), demos, seed=5)
+        agent.scored_together = scored_together
+        fill(agent, 60)
+        agent.update(300)
+        return agent
+
+    def cloning_error(agent: DACAgent) -> float:
+        rows = agent.expert.all()
+        keep = rows.masks != -1
+        with torch.no_grad():
+            return float(((agent.td3.actor(rows.obs[keep]) - rows.act[keep]) ** 2).sum(dim=1).mean())
+
+    plain, cloned, one_by_one = trained(0.0, 100), trained(2.0, 100), trained(2.0, 1)
+    assert cloned.actor_steps > 100
+    assert cloning_error(cloned) < 0.5 * cloning_error(plain)
+    for p, q in zip(cloned.td3.actor.parameters(), one_by_one.td3.actor.parameters()):
+        assert torch.equal(p, q)

@@ -85,6 +85,32 @@ def test_sigterm_saves_a_checkpoint_and_exits_zero(tmp_path):
     assert steps >= last_episode["env_steps"]     # nothing that was logged is lost
 
 
+def test_a_sigterm_whose_exception_a_library_swallows_still_stops_the_run(tmp_path, monkeypatch, capsys):
+    """The handler raises at once; where that exception lands in code that drops it (a ``__del__``, a
+    library's ``except Exception``), the next env step stops the run all the same. Otherwise the run
+    would go on, and ignore every later signal."""
+    from dac_ros.core.toy import PointReach
+
+    real_step, steps = PointReach.step, [0]
+
+    def step_then_signal_into_a_swallowing_except(self, action):
+        steps[0] += 1
+        if steps[0] == 300:
+            try:
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(1)          # the handler runs here, inside the try
+            except Exception:  # noqa: BLE001 - the point of the test
+                pass
+        return real_step(self, action)
+
+    monkeypatch.setattr(PointReach, "step", step_then_signal_into_a_swallowing_except)
+    run = tmp_path / "run"
+    assert main([*TOY, "--steps", "3000", "--checkpoint-every", "100000", "--run-dir", str(run)]) == 0
+    state = torch.load(run / "checkpoints" / "latest.pt", weights_only=True)
+    assert 0 < state["counters"]["env_steps"] < 3000      # stopped, long before its budget
+    assert f"SIGTERM; checkpoint of {state['counters']['env_steps']} env steps saved" in capsys.readouterr().err
+
+
 def test_resume_restores_the_best_so_far_and_reads_past_a_torn_last_line(tmp_path):
     run = tmp_path / "run"
     assert main([*TOY, "--steps", "200", "--run-dir", str(run)]) == 0

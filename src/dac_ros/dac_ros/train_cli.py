@@ -198,7 +198,7 @@ def _main(argv: list[str] | None, stop: StopRequest) -> int:
     args = build_parser().parse_args(argv)
     state: dict[str, Any] = {}
     try:
-        return _train(args, state)
+        return _train(args, state, stop)
     except Interrupted:
         agent, run = state.get("agent"), state.get("run")
         if agent is None or run is None:
@@ -216,7 +216,7 @@ def _main(argv: list[str] | None, stop: StopRequest) -> int:
         return report("dac_train", error)
 
 
-def _train(args: argparse.Namespace, state: dict[str, Any]) -> int:
+def _train(args: argparse.Namespace, state: dict[str, Any], stop: StopRequest) -> int:
     import torch
 
     from dac_ros.core.agent import DACAgent
@@ -300,6 +300,8 @@ def _train(args: argparse.Namespace, state: dict[str, Any]) -> int:
 
     def on_progress(n: int) -> None:
         progress.update(n - progress.n)
+        if stop.signal is not None:   # the handler's own raise was swallowed (a __del__, a library's except)
+            raise Interrupted(stop.signal)
 
     if algo == "bc":
         progress.update(agent.steps)

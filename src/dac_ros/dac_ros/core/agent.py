@@ -302,17 +302,21 @@ class DACAgent:
     def _td3_steps(self, count: int) -> Iterator[dict[str, torch.Tensor]]:
         """``count`` TD3 steps. The discriminator does not change during them, so up to
         ``scored_together`` steps' batches are drawn first, in the order one step at a time
-        draws them (rows, then target noise), and scored in one discriminator pass: the same
-        draws and rewards as step by step, with one pass's overhead instead of one per step."""
+        draws them (rows, target noise, then the cloning term's expert rows), and scored in one
+        discriminator pass: the same draws and rewards as step by step, with one pass's overhead
+        instead of one per step."""
         n = self.config.td3.batch_size
+        cloning = self.config.td3.bc_weight > 0 and self.expert is not None
         for first in range(0, count, self.scored_together):
-            draws = [(self.replay.sample_index(n), torch.randn((n, self.act_dim), generator=self.generator))
+            draws = [(self.replay.sample_index(n), torch.randn((n, self.act_dim), generator=self.generator),
+                      self.expert.sample_index(n) if cloning else None)
                      for _ in range(min(self.scored_together, count - first))]
-            rows = self.replay.gather(torch.cat([index for index, _ in draws]))
+            rows = self.replay.gather(torch.cat([index for index, _, _ in draws]))
             rewards = rows.rewards if self.reward_model is None else self.reward_model.rewards(rows)
-            for i, (_, target_noise) in enumerate(draws):
+            for i, (_, target_noise, expert_index) in enumerate(draws):
+                expert = None if expert_index is None else self.expert.gather(expert_index)
                 yield self.td3.train_step(rows.rows(i * n, (i + 1) * n), rewards[i * n:(i + 1) * n],
-                                          target_noise.to(self.device))
+                                          target_noise.to(self.device), expert)
 
     @torch.no_grad()
     def absorbing_values(self) -> dict[str, float]:

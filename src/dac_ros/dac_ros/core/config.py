@@ -45,6 +45,9 @@ class TD3Config:
                                          "random until then (the authors' code: 1000; the paper does not say). "
                                          "Without it the first actor steps, taken on a barely trained critic, "
                                          "can saturate the tanh output for good", check=non_negative)
+    bc_weight: float = documented(0.0, "with demonstrations: weight w of a behavioural-cloning term in the actor "
+                                       "loss, -Q / mean|Q| + w |pi(s_e) - a_e|^2 on an expert minibatch (TD3+BC, "
+                                       "Fujimoto and Gu 2021: w = 0.4); 0: TD3's actor loss", check=non_negative)
     critic_layer_norm: bool = documented(False, "layer normalisation (no learned scale) before every hidden ReLU of the "
                                        "critics; bounds how far Q extrapolates into rarely visited states "
                                        "(Ball et al. 2023); the paper has none")

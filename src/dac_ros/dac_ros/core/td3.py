@@ -53,13 +53,15 @@ class TD3:
     def actor_lr(self) -> float:
         return self.actor_optimizer.param_groups[0]["lr"]
 
-    def train_step(self, batch: Batch, rewards: torch.Tensor, target_noise: torch.Tensor) -> dict[str, torch.Tensor]:
+    def train_step(self, batch: Batch, rewards: torch.Tensor, target_noise: torch.Tensor,
+                   expert: Batch | None = None) -> dict[str, torch.Tensor]:
         """One critic update; every ``policy_delay``-th one also the actor (after its warm-up) and the targets.
 
         Args:
             batch: ``B`` transitions.
             rewards: ``(B,)`` their rewards (no gradient).
             target_noise: ``(B, act_dim)`` standard-normal draws for the target-policy smoothing.
+            expert: demonstration transitions for the cloning term of the actor loss (``bc_weight``).
         Returns:
             ``critic_loss``, ``q`` (mean Q1 of the batch), ``reward`` (mean), and ``actor_loss``
             when the actor moved; scalar tensors.
@@ -74,16 +76,16 @@ class TD3:
         if self.steps % cfg.policy_delay:
             return stats
         if self.steps > cfg.actor_warmup_updates:
-            stats["actor_loss"] = self._actor_step(batch)
+            stats["actor_loss"] = self._actor_step(batch, expert)
         losses.polyak_update_(self._target_params, self._online_params, cfg.tau)
         return stats
 
-    def _actor_step(self, batch: Batch) -> torch.Tensor:
+    def _actor_step(self, batch: Batch, expert: Batch | None) -> torch.Tensor:
         cfg = self.config
         lr = cfg.actor_lr * cfg.actor_lr_decay ** (self.steps // cfg.actor_lr_decay_every)
         for group in self.actor_optimizer.param_groups:
             group["lr"] = lr
-        actor_loss = self.actor_loss(batch.obs, batch.masks)
+        actor_loss = self.actor_loss(batch.obs, batch.masks, expert)
         self.actor_optimizer.zero_grad(set_to_none=True)
         actor_loss.backward()
         if cfg.actor_grad_clip > 0:
@@ -106,11 +108,18 @@ class TD3:
         q = self.critic(batch.obs_act)
         return losses.critic_loss(q, target), q.detach()[0].mean()
 
-    def actor_loss(self, obs: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
-        """``-mean Q1(s, pi(s))`` over the non-absorbing rows; gradients reach the actor only."""
+    def actor_loss(self, obs: torch.Tensor, masks: torch.Tensor, expert: Batch | None = None) -> torch.Tensor:
+        """``-mean Q1(s, pi(s))`` over the non-absorbing rows; gradients reach the actor only. With
+        ``bc_weight`` and an ``expert`` batch, TD3+BC's: the Q term over its mean magnitude plus
+        ``bc_weight`` times the cloning loss on the expert's non-absorbing rows."""
         action = self.actor(obs)
         q1 = self.critic.q1(torch.cat([obs, action], dim=1), detach_parameters=True)
-        return losses.actor_loss(q1, masks)
+        loss = losses.actor_loss(q1, masks)
+        if self.config.bc_weight == 0 or expert is None:
+            return loss
+        keep = losses.actor_weights(expert.masks).bool()
+        cloning = losses.cloning_loss(self.actor(expert.obs[keep]), expert.act[keep])
+        return loss / q1.detach().abs().mean().clamp(min=1e-6) + self.config.bc_weight * cloning
 
     def state_dict(self) -> dict[str, Any]:
         """The networks' and optimisers' states under :data:`STATE_KEYS` (counters are the caller's)."""
