@@ -180,7 +180,9 @@ def summarise(run_dir: Path) -> dict[str, Any] | None:
     absorbing = [(r["env_steps"], r["absorbing_reward"]) for r in metrics
                  if r.get("kind") == "episode" and "absorbing_reward" in r]
     after = [v for s, v in zip(steps, success) if reach is not None and s >= reach]
+    updated = [r for r in evals if r.get("policy_version", 0) > 0]
     return {"steps": steps, "success": success, "lowest_after_90": min(after) if after else None,
+            "first_updated": (updated[0]["env_steps"], updated[0]["success_rate"]) if updated else None,
             "absorbing_final": absorbing[-1][1] if absorbing else None, "lengths": [r["mean_length"] for r in evals], "reach_90": reach,
             "best": best, "final": success[-1], "at_3x": at_3x, "absorbing": absorbing,
             "last_step": steps[-1]}
@@ -250,7 +252,9 @@ def holds(s: dict[str, Any]) -> bool:
 
 def stall_findings(failures: dict[str, dict[int, dict[str, Any]]]) -> str:
     """What the diagnosis table says, in words, from its numbers."""
-    rows = [f for by_seed in failures.values() for f in by_seed.values()]
+    rows = [f for v, by_seed in failures.items() if v in DIAGNOSE for f in by_seed.values()]
+    if not rows:
+        return ""
     failed = sum(f["episodes"] - f["success"] for f in rows)
     stalled = sum(f["stalled"] for f in rows)
     floor = sum(f["on_floor"] for f in rows)
@@ -265,7 +269,52 @@ def stall_findings(failures: dict[str, dict[int, dict[str, Any]]]) -> str:
             "of the table above). Dropping the slower steps of the final approach as idle (idle 0.1, 0.2) leaves "
             "both kinds, and the env steps to 90 % where they were (the first table): the policy leaves the "
             "stalls only as exploration and the discriminator's updates move it off them, some thousand env "
-            "steps later.")
+            "steps later." + state_only_findings(failures))
+
+
+def state_only_findings(failures: dict[str, dict[int, dict[str, Any]]]) -> str:
+    """The state-only discriminator's stalls against D(s, a)'s, same seeds, from the diagnosis table."""
+    base, states = f"absorbing-weight-4-idle-{HESITATION}", f"absorbing-weight-4-idle-{HESITATION}-states"
+    seeds = sorted(set(failures.get(base, {})) & set(failures.get(states, {})))
+    if not seeds:
+        return ""
+
+    def totals(variant: str) -> tuple[int, int, int]:
+        fs = [failures[variant][s] for s in seeds]
+        return (sum(f["episodes"] - f["success"] for f in fs), sum(f["stalled"] for f in fs),
+                sum(f["on_floor"] for f in fs))
+
+    (bf, bs, bfl), (sf, ss, sfl) = totals(base), totals(states)
+    return (f" The state-only discriminator D(s, s') sees a downward command at the floor as what it is, a step "
+            f"that goes nowhere; on seeds {', '.join(map(str, seeds))} at the same env steps its policy failed "
+            f"{sf} episodes, {ss} of them stalls and {sfl} on the floor, against {bf}, {bs} and {bfl} with D(s, a).")
+
+
+def cloned_start_note(runs: dict[str, dict[int, dict[str, Any]]]) -> str:
+    """What cloning the actor first did, in words, from the runs of the two cloned-start variants."""
+    base, cloned = f"absorbing-weight-4-idle-{HESITATION}", f"absorbing-weight-4-idle-{HESITATION}-bc-{BC_START}"
+    regularised = f"{cloned}-td3bc"
+    if not all(runs.get(v) for v in (base, cloned, regularised)):
+        return ""
+
+    def listed(variant: str, pick) -> str:  # noqa: ANN001 - a function of one run's summary
+        return ", ".join(pick(r) for _, r in sorted(runs[variant].items()))
+
+    start = lambda r: f"{r['success'][0]:.2f}"  # noqa: E731
+    first = lambda r: "-" if r["first_updated"] is None else f"{r['first_updated'][1]:.2f}"  # noqa: E731
+    reach = lambda r: "never" if r["reach_90"] is None else str(r["reach_90"])  # noqa: E731
+    return ("
+
+A cloned start. With the actor cloned from the demonstrations first (`agent.bc_pretrain_steps="
+            f"{BC_START}`), the policy succeeds {listed(cloned, start)} of the time before any env step (seeds "
+            f"{', '.join(map(str, sorted(runs[cloned])))}), and it explores from there. At the first evaluation "
+            f"after the actor's first TD3 updates it is down to {listed(cloned, first)}: the first actor steps, "
+            "taken on a critic that has had only the warm-up's 1000 updates, undo the cloning. TD3+BC's loss (`agent.td3.bc_weight=0.4`) keeps it there "
+            f"({listed(regularised, first)}). Neither reaches 90 % sooner: env steps to 90 % "
+            f"{listed(cloned, reach)} cloned, {listed(regularised, reach)} with TD3+BC, against "
+            f"{listed(base, reach)} from the random start. A policy that is 60 % right from the first step still "
+            "waits on the critic and the discriminator: what the plateau lacks is their learning, not the "
+            "policy's data.")
 
 
 def slow_approach_note(args: argparse.Namespace, profile: list[list[str]],
@@ -350,7 +399,7 @@ def report(args: argparse.Namespace, runs: dict[str, dict[int, dict[str, Any]]],
         "discriminator that finishing up to w times as often as the operator is still expert-like; the "
         "absorbing reward stays positive and the policy keeps finishing at full speed."
         + f"\n\n![success curves](plots/{PLOT.name})\n\n![absorbing reward](plots/{PLOT_ABSORBING.name})\n"
-        + slow_approach_note(args, profile, failures))
+        + slow_approach_note(args, profile, failures) + cloned_start_note(runs))
     write_section("decay", "Late decay from teleoperated demonstrations", body,
                   {"runs": {v: {str(s): r for s, r in by.items()} for v, by in runs.items()},
                    "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}},
