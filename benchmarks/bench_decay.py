@@ -86,9 +86,10 @@ VARIANTS = {
                                                           "from the first env step instead of uniformly at random"),
     f"absorbing-weight-4-idle-{HESITATION}-bc-{BC_START}-td3bc": ([*TELEOP, "--set", f"agent.bc_pretrain_steps={BC_START}",
                                                                  "--set", "agent.td3.bc_weight=0.4"],
-                                                                f"as the last, and TD3+BC's actor loss (cloning weight "
-                                                                "0.4), which keeps the cloned policy through the "
-                                                                "first actor updates"),
+                                                                f"weighted 4, idle {HESITATION}, cloned for {BC_START} "
+                                                                "steps first, and TD3+BC's actor loss (cloning weight "
+                                                                "0.4), to keep the cloned policy through the first "
+                                                                "actor updates"),
 }
 #: Variants whose plateau is diagnosed by default (``--diagnose``).
 DIAGNOSE = [f"absorbing-weight-4-idle-{HESITATION}", *(f"absorbing-weight-4-idle-{slow}" for slow in SLOW_APPROACH)]
@@ -303,18 +304,17 @@ def cloned_start_note(runs: dict[str, dict[int, dict[str, Any]]]) -> str:
     start = lambda r: f"{r['success'][0]:.2f}"  # noqa: E731
     first = lambda r: "-" if r["first_updated"] is None else f"{r['first_updated'][1]:.2f}"  # noqa: E731
     reach = lambda r: "never" if r["reach_90"] is None else str(r["reach_90"])  # noqa: E731
-    return ("
-
-A cloned start. With the actor cloned from the demonstrations first (`agent.bc_pretrain_steps="
+    return ("\n\nA cloned start. With the actor cloned from the demonstrations first (`agent.bc_pretrain_steps="
             f"{BC_START}`), the policy succeeds {listed(cloned, start)} of the time before any env step (seeds "
             f"{', '.join(map(str, sorted(runs[cloned])))}), and it explores from there. At the first evaluation "
             f"after the actor's first TD3 updates it is down to {listed(cloned, first)}: the first actor steps, "
-            "taken on a critic that has had only the warm-up's 1000 updates, undo the cloning. TD3+BC's loss (`agent.td3.bc_weight=0.4`) keeps it there "
-            f"({listed(regularised, first)}). Neither reaches 90 % sooner: env steps to 90 % "
-            f"{listed(cloned, reach)} cloned, {listed(regularised, reach)} with TD3+BC, against "
-            f"{listed(base, reach)} from the random start. A policy that is 60 % right from the first step still "
-            "waits on the critic and the discriminator: what the plateau lacks is their learning, not the "
-            "policy's data.")
+            "taken on a critic that has had only the warm-up's 1000 updates, undo the cloning. TD3+BC's loss "
+            f"(`agent.td3.bc_weight=0.4`) keeps more of it ({listed(regularised, first)}). Neither reaches 90 % "
+            f"sooner: env steps to 90 % {listed(cloned, reach)} cloned, {listed(regularised, reach)} with TD3+BC, "
+            f"against {listed(base, reach)} from the random start. A policy that succeeds "
+            f"{min(r['success'][0] for r in runs[cloned].values()):.0%} of the time from the first step still "
+            "waits as long on the critic and the discriminator: the plateau is their learning, not the policy's "
+            "data.")
 
 
 def slow_approach_note(args: argparse.Namespace, profile: list[list[str]],
