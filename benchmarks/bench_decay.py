@@ -163,6 +163,16 @@ def diagnoses(args: argparse.Namespace) -> dict[str, dict[int, dict[str, Any]]]:
     return out
 
 
+#: The absorbing-reward curve keeps one episode per this many env steps (the plot's resolution).
+ABSORBING_EVERY = 250
+
+
+def thinned(points: list[tuple[int, float]]) -> list[tuple[int, float]]:
+    """The first point of every ABSORBING_EVERY env steps, and the last one."""
+    kept = [p for i, p in enumerate(points) if i == 0 or p[0] // ABSORBING_EVERY > points[i - 1][0] // ABSORBING_EVERY]
+    return kept + points[-1:] if points and kept[-1] != points[-1] else kept
+
+
 def summarise(run_dir: Path) -> dict[str, Any] | None:
     from dac_ros.core.training import first_step_reaching
     from dac_ros.run_dir import Run
@@ -178,8 +188,8 @@ def summarise(run_dir: Path) -> dict[str, Any] | None:
     at_3x = None
     if reach is not None and 3 * reach <= steps[-1]:
         at_3x = next(v for s, v in zip(steps, success) if s >= 3 * reach)
-    absorbing = [(r["env_steps"], r["absorbing_reward"]) for r in metrics
-                 if r.get("kind") == "episode" and "absorbing_reward" in r]
+    absorbing = thinned([(r["env_steps"], r["absorbing_reward"]) for r in metrics
+                         if r.get("kind") == "episode" and "absorbing_reward" in r])
     after = [v for s, v in zip(steps, success) if reach is not None and s >= reach]
     updated = [r for r in evals if r.get("policy_version", 0) > 0]
     return {"steps": steps, "success": success, "lowest_after_90": min(after) if after else None,
@@ -288,7 +298,10 @@ def state_only_findings(failures: dict[str, dict[int, dict[str, Any]]]) -> str:
     (bf, bs, bfl), (sf, ss, sfl) = totals(base), totals(states)
     return (f" The state-only discriminator D(s, s') sees a downward command at the floor as what it is, a step "
             f"that goes nowhere; on seeds {', '.join(map(str, seeds))} at the same env steps its policy failed "
-            f"{sf} episodes, {ss} of them stalls and {sfl} on the floor, against {bf}, {bs} and {bfl} with D(s, a).")
+            f"{sf} episodes, {ss} of them stalls and {sfl} on the floor, against {bf}, {bs} and {bfl} with D(s, a): "
+            f"{sf / bf:.2f}x the failures, but its stalls are still {sfl / max(ss, 1):.0%} on the floor (D(s, a): "
+            f"{bfl / max(bs, 1):.0%}), and its env steps to 90 % (the first table) stay within the spread between "
+            "seeds.")
 
 
 def cloned_start_note(runs: dict[str, dict[int, dict[str, Any]]]) -> str:
@@ -298,20 +311,22 @@ def cloned_start_note(runs: dict[str, dict[int, dict[str, Any]]]) -> str:
     if not all(runs.get(v) for v in (base, cloned, regularised)):
         return ""
 
+    seeds = sorted(runs[cloned])
+
     def listed(variant: str, pick) -> str:  # noqa: ANN001 - a function of one run's summary
-        return ", ".join(pick(r) for _, r in sorted(runs[variant].items()))
+        return ", ".join(pick(runs[variant][s]) if s in runs[variant] else "-" for s in seeds)
 
     start = lambda r: f"{r['success'][0]:.2f}"  # noqa: E731
     first = lambda r: "-" if r["first_updated"] is None else f"{r['first_updated'][1]:.2f}"  # noqa: E731
     reach = lambda r: "never" if r["reach_90"] is None else str(r["reach_90"])  # noqa: E731
     return ("\n\nA cloned start. With the actor cloned from the demonstrations first (`agent.bc_pretrain_steps="
             f"{BC_START}`), the policy succeeds {listed(cloned, start)} of the time before any env step (seeds "
-            f"{', '.join(map(str, sorted(runs[cloned])))}), and it explores from there. At the first evaluation "
+            f"{', '.join(map(str, seeds))}), and it explores from there. At the first evaluation "
             f"after the actor's first TD3 updates it is down to {listed(cloned, first)}: the first actor steps, "
             "taken on a critic that has had only the warm-up's 1000 updates, undo the cloning. TD3+BC's loss "
             f"(`agent.td3.bc_weight=0.4`) keeps more of it ({listed(regularised, first)}). Neither reaches 90 % "
             f"sooner: env steps to 90 % {listed(cloned, reach)} cloned, {listed(regularised, reach)} with TD3+BC, "
-            f"against {listed(base, reach)} from the random start. A policy that succeeds "
+            f"against {listed(base, reach)} from the random start (the same seeds). A policy that succeeds "
             f"{min(r['success'][0] for r in runs[cloned].values()):.0%} of the time from the first step still "
             "waits as long on the critic and the discriminator: the plateau is their learning, not the policy's "
             "data.")
