@@ -29,7 +29,8 @@ import numpy as np
 import torch
 
 from dac_ros.core import losses
-from dac_ros.core.absorbing import ABSORBING, Transitions, absorbing_state, add_indicator, expert_transitions, wrap_arrays
+from dac_ros.core.absorbing import (ABSORBING, Transitions, absorbing_state, add_indicator, expert_transitions,
+                                    wrap_arrays)
 from dac_ros.core.buffers import TransitionBuffer
 from dac_ros.core.checkpoint import agent_state, load_agent_state
 from dac_ros.core.config import AgentConfig
