@@ -47,7 +47,9 @@ class TD3Config:
                                          "can saturate the tanh output for good", check=non_negative)
     bc_weight: float = documented(0.0, "with demonstrations: weight w of a behavioural-cloning term in the actor "
                                        "loss, -Q / mean|Q| + w |pi(s_e) - a_e|^2 on an expert minibatch (TD3+BC, "
-                                       "Fujimoto and Gu 2021: w = 0.4); 0: TD3's actor loss", check=non_negative)
+                                       "Fujimoto and Gu 2021: w = 0.4); 0: TD3's actor loss. With a cloned start on "
+                                       "teleoperated Kuka-Reach demonstrations it did not reach 90 % sooner "
+                                       "(benchmark report, decay)", check=non_negative)
     critic_layer_norm: bool = documented(False, "layer normalisation (no learned scale) before every hidden ReLU of the "
                                        "critics; bounds how far Q extrapolates into rarely visited states "
                                        "(Ball et al. 2023); the paper has none")
@@ -65,7 +67,8 @@ class DiscriminatorConfig:
     inputs: DiscriminatorInputs = documented("state-action", "what the mlp discriminator judges: state-action = D(s, a) "
                                              "(the paper's); states = D(s, s'), where a step went rather than "
                                              "what was commanded (state-only, as GAIfO, Torabi et al. 2018): a "
-                                             "command that a limit stops scores as standing still",
+                                             "command that a limit stops scores as standing still; on teleoperated "
+                                             "Kuka-Reach demonstrations no faster to 90 % (benchmark report, decay)",
                                              check=one_of("state-action", "states"))
     hidden: tuple[int, ...] = documented((100, 100), "discriminator MLP hidden sizes, tanh (paper: 2x100 as in GAIL; the "
                                              "authors' code used 256-256)", check=all_positive)
@@ -104,7 +107,9 @@ class AgentConfig:
                                            "first env step (minibatches of td3.batch_size, Adam at td3.actor_lr); the "
                                            "actor then explores with its own actions plus noise from the start, not "
                                            "uniformly at random (start_steps and actor_warmup_updates still delay "
-                                           "the updates); 0: the paper's random start", check=non_negative)
+                                           "the updates); 0: the paper's random start. From teleoperated Kuka-Reach "
+                                           "demonstrations it did not reach 90 % sooner (benchmark report, decay)",
+                                           check=non_negative)
     schedule: Schedule = documented("episode", "episode: after each episode, as many discriminator then TD3 steps as "
                                        "it had steps (paper); step: updates_per_step of each per env step")
     updates_per_step: float = documented(1.0, "with schedule=step: discriminator and TD3 steps per environment step", check=positive)
