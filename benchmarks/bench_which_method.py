@@ -318,7 +318,7 @@ def report(args: argparse.Namespace) -> None:
     if curves:
         plot_path(args.task).parent.mkdir(exist_ok=True)
         plot_seed_curves(curves, plot_path(args.task), f"{args.task}: DAC by demonstration source (subsampling 1)",
-                         "evaluation success rate", hline=0.9)
+                         "evaluation success rate", hline=PLANS[args.task].threshold)
     flags = " ".join(TELEOP_FLAGS)
     tally = {v: sum(r[-1] == v for r in rows) for v in ("DAC", "BC", "either")}
     pct = f"{PLANS[args.task].threshold:.0%}".replace("%", " %")
