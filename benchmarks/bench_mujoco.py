@@ -142,6 +142,17 @@ def _settings(args: argparse.Namespace, demo_file: Path, provenance: dict[str, A
     return json.loads(json.dumps(settings))  # as config.json holds them (lists, not tuples)
 
 
+def upgraded(settings: dict[str, Any]) -> dict[str, Any]:
+    """A record's settings as a run of them is planned now: agent settings added since it was made
+    take their defaults (each new setting's default keeps the learner as it was)."""
+    from dac_ros.core import AgentConfig
+
+    if "agent" not in settings:
+        return settings
+    agent = AgentConfig.from_dict(settings["agent"]).to_dict()
+    return json.loads(json.dumps({**settings, "agent": agent}))
+
+
 def run_once(args: argparse.Namespace, script: str) -> int:
     """Train (or resume) the run ``(args.task, args.method, args.seed)`` to its budget."""
     import torch
@@ -333,7 +344,7 @@ def merge_records(found: dict[str, dict[str, list[dict[str, Any]]]], section: st
                                                       "seed": int(seed)}), demo_file, read_provenance(demo_file))
             except (OSError, ValueError):
                 continue
-            if row["settings"] != now:
+            if upgraded(row["settings"]) != now:
                 continue
         found.setdefault(task, {}).setdefault(method, []).append(row["summary"])
         carried[name] = Carried.of(row)
