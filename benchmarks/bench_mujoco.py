@@ -318,7 +318,7 @@ def merge_records(found: dict[str, dict[str, list[dict[str, Any]]]], section: st
     its settings are still those a run of it gets now (``_settings`` from ``args``' protocol)."""
     from dac_ros.demo_files import read_provenance
 
-    records, carried = RunRecords(section), {}
+    records, carried = RunRecords(section, upgrade=upgraded), {}
     here = set()
     for task, methods in found.items():
         for method, rs in methods.items():
@@ -344,7 +344,7 @@ def merge_records(found: dict[str, dict[str, list[dict[str, Any]]]], section: st
                                                       "seed": int(seed)}), demo_file, read_provenance(demo_file))
             except (OSError, ValueError):
                 continue
-            if upgraded(row["settings"]) != now:
+            if row["settings"] != now:
                 continue
         found.setdefault(task, {}).setdefault(method, []).append(row["summary"])
         carried[name] = Carried.of(row)

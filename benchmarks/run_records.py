@@ -19,7 +19,7 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import report
 
@@ -39,10 +39,17 @@ class Carried:
 
 
 class RunRecords:
-    """The records of one report section: ``save`` a finished run, ``load`` it back."""
+    """The records of one report section: ``save`` a finished run, ``load`` it back.
 
-    def __init__(self, section: str, root: Path | None = None):
+    ``upgrade`` (optional) reads a record's settings as a run of them is planned now, for a
+    benchmark whose settings gain fields over time (each new field's default keeping the run as it
+    was): every record is compared and returned with its settings passed through it.
+    """
+
+    def __init__(self, section: str, root: Path | None = None,
+                 upgrade: Callable[[dict[str, Any]], dict[str, Any]] | None = None):
         self.folder = (root or report.RESULTS / "records") / section   # RESULTS: where this report's results go
+        self.upgrade = upgrade
 
     def path(self, name: str) -> Path:
         return self.folder / (name.replace("/", "--") + ".json")
@@ -77,14 +84,15 @@ class RunRecords:
         path = self.path(name)
         return self._read_file(path) if path.exists() else None
 
-    @staticmethod
-    def _read_file(path: Path) -> dict[str, Any]:
+    def _read_file(self, path: Path) -> dict[str, Any]:
         try:
             row = json.loads(path.read_text())
         except ValueError as exc:
             raise SystemExit(f"{path}: not a run record ({exc})") from None
         if not isinstance(row, dict) or not {"run", "settings", "summary", "revision", "measured"} <= set(row):
             raise SystemExit(f"{path}: not a run record (needs run, settings, summary, revision and measured)")
+        if self.upgrade is not None:
+            row["settings"] = self.upgrade(row["settings"])
         return row
 
 
