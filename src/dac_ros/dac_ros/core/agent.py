@@ -29,8 +29,8 @@ import numpy as np
 import torch
 
 from dac_ros.core import losses
-from dac_ros.core.absorbing import (ABSORBING, Transitions, absorbing_state, add_indicator, expert_transitions,
-                                    wrap_arrays)
+from dac_ros.core.absorbing import Transitions, absorbing_state, add_indicator, expert_transitions, wrap_arrays
+from dac_ros.core.bc import cloning_steps
 from dac_ros.core.buffers import TransitionBuffer
 from dac_ros.core.checkpoint import agent_state, load_agent_state
 from dac_ros.core.config import AgentConfig
@@ -156,16 +156,10 @@ class DACAgent:
         """``steps`` behavioural-cloning steps of the actor (and its target) on the expert buffer's
         ordinary rows (absorbing ones have no action to copy), with an Adam of its own."""
         rows = self.expert.all()
-        keep = rows.masks != ABSORBING
-        obs, actions = rows.obs[keep].to(self.device), rows.act[keep].to(self.device)
-        actor, n = self.td3.actor, self.config.td3.batch_size
-        optimizer = adam(list(actor.parameters()), self.config.td3.actor_lr)
-        for _ in range(steps):
-            index = torch.randint(obs.shape[0], (n,), generator=self.generator).to(self.device)
-            loss = losses.cloning_loss(actor(obs[index]), actions[index])
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
+        keep = losses.actor_weights(rows.masks).bool()
+        actor = self.td3.actor
+        cloning_steps(actor, adam(list(actor.parameters()), self.config.td3.actor_lr), rows.obs[keep].to(self.device),
+                      rows.act[keep].to(self.device), steps, self.config.td3.batch_size, self.generator)
         self.td3.actor_target.load_state_dict(actor.state_dict())
 
     def observe(self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, terminated: bool,

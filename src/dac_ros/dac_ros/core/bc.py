@@ -16,6 +16,22 @@ from dac_ros.core.normalization import ObservationNormalizer
 CHECKPOINT_FORMAT = 1
 
 
+def cloning_steps(actor: torch.nn.Module, optimizer: torch.optim.Optimizer, obs: torch.Tensor,
+                  actions: torch.Tensor, steps: int, batch_size: int, generator: torch.Generator) -> float:
+    """``steps`` Adam steps of ``actor`` on the squared action error of minibatches drawn uniformly
+    (with replacement, by ``generator``) from ``obs (N, obs_dim)`` and ``actions (N, act_dim)``;
+    returns the mean loss."""
+    total = 0.0
+    for _ in range(steps):
+        index = torch.randint(len(obs), (batch_size,), generator=generator).to(obs.device)
+        loss = losses.cloning_loss(actor(obs[index]), actions[index])
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        total += float(loss.detach())
+    return total / max(steps, 1)
+
+
 class BCAgent:
     """Same ``act`` / ``update`` / ``state_dict`` face as :class:`~dac_ros.core.agent.DACAgent`.
 
@@ -61,16 +77,10 @@ class BCAgent:
         """``num_updates`` Adam steps on the mean squared action error; returns ``bc_loss``."""
         if len(self.obs) == 0:
             raise RuntimeError("behavioural cloning needs expert episodes")
-        total = 0.0
-        for _ in range(num_updates):
-            index = torch.randint(len(self.obs), (self.config.batch_size,), generator=self.generator)
-            loss = losses.cloning_loss(self.actor(self.obs[index]), self.actions[index])
-            self.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            self.optimizer.step()
-            total += float(loss.detach())
-            self.steps += 1
-        return {"bc_loss": total / max(num_updates, 1), "bc_steps": self.steps}
+        loss = cloning_steps(self.actor, self.optimizer, self.obs, self.actions, num_updates,
+                             self.config.batch_size, self.generator)
+        self.steps += num_updates
+        return {"bc_loss": loss, "bc_steps": self.steps}
 
     def state_dict(self, include_replay: bool = False) -> dict[str, Any]:
         state: dict[str, Any] = {"format": CHECKPOINT_FORMAT, "kind": "bc", "obs_dim": self.obs_dim,
