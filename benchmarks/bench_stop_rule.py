@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import random
 import sys
@@ -38,13 +39,16 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT / "tools"))
 from bench_decay import record  # noqa: E402
+from demo import STOP_AT_SUCCESS  # noqa: E402
 from report import markdown_table, write_section  # noqa: E402
 from run_pool import run_all  # noqa: E402
 
 TASK = "KukaReach-v0"
 #: Rule name -> its dac_train flags.
 CONFIRM = ["--stop-confirm", "--eval-give-up"]
-RULES = {"in-a-row": [], "confirm": CONFIRM, "confirm-0.95": [*CONFIRM, "--stop-at-success", "0.95"]}
+#: make demo's rule: confirm at its target (tools/demo.py).
+MAKE_DEMO = f"confirm-{STOP_AT_SUCCESS}"
+RULES = {"in-a-row": [], "confirm": CONFIRM, MAKE_DEMO: [*CONFIRM, "--stop-at-success", str(STOP_AT_SUCCESS)]}
 #: The success the first column times every rule to.
 FIRST = 0.9
 #: make demo's learner settings (tools/demo.py's defaults), with the stop at 0.9 that the rules vary.
@@ -135,14 +139,14 @@ def main() -> int:
     med = lambda xs: float(np.median(xs))  # noqa: E731
     fmt = lambda rule, key: ", ".join(f"{runs[rule, s][key]:.2f}" for s in args.seeds)  # noqa: E731
     steps, evals, wall = ratio("stop_step"), ratio("eval_steps"), ratio("wall_s")
-    higher = [runs["confirm-0.95", s]["stop_step"] / runs["confirm", s]["stop_step"] for s in args.seeds]
+    higher = [runs[MAKE_DEMO, s]["stop_step"] / runs["confirm", s]["stop_step"] for s in args.seeds]
     findings = (
         f"Per seed, in-a-row against confirm: env steps trained {med(steps):.2f}x (median; range "
         f"{min(steps):.2f}-{max(steps):.2f}), evaluation steps {med(evals):.2f}x ({min(evals):.2f}-{max(evals):.2f}), "
         f"wall time {med(wall):.2f}x ({min(wall):.2f}-{max(wall):.2f}). Held-out success of the policy each stopped "
-        f"on: confirm {fmt('confirm', 'held_out')}; in-a-row {fmt('in-a-row', 'held_out')}. Confirm at 0.95 "
+        f"on: confirm {fmt('confirm', 'held_out')}; in-a-row {fmt('in-a-row', 'held_out')}. Confirm at {STOP_AT_SUCCESS} "
         f"against at 0.9: env steps trained {med(higher):.2f}x (median; range {min(higher):.2f}-{max(higher):.2f}), "
-        f"held-out success {fmt('confirm-0.95', 'held_out')}.")
+        f"held-out success {fmt(MAKE_DEMO, 'held_out')}.")
     body = (
         f"Command: `python benchmarks/bench_stop_rule.py --seeds {' '.join(map(str, args.seeds))}` (one `dac_train` "
         f"process per run, one at a time, one torch thread). {args.demos} novice demonstrations recorded once "
@@ -151,7 +155,8 @@ def main() -> int:
         "steps). `in-a-row`: 3 evaluations in a row, 500 env steps apart, on the same 30 layouts. `confirm` "
         "(`--stop-confirm --eval-give-up`): an evaluation at 0.9 or more is followed at once by "
         "the same policy on 30 fresh layouts, then 30 more, and an evaluation gives up once 0.9 is out of reach. "
-        "`confirm-0.95` (`make demo`'s rule): the same at 0.95 (29 of 30 on each of the three sets). "
+        f"`{MAKE_DEMO}` (`make demo`'s rule): the same at {STOP_AT_SUCCESS} ({math.ceil(STOP_AT_SUCCESS * 30 - 1e-9)} "
+        "of 30 on each of the three sets). "
         "A seed trains identically under every rule until its first evaluation at 0.9. *evaluation steps*: "
         "simulator steps the evaluations took; *wall s*: the run's first to last metrics row; *held-out*: the "
         f"policy the run stopped on (`latest.pt`) on {HELD_OUT} held-out layouts.\n\n"
@@ -162,7 +167,7 @@ def main() -> int:
                   {"runs": {f"{rule}-s{seed}": r for (rule, seed), r in runs.items()}},
                   headline=f"in-a-row trains {med(steps):.2f}x the env steps of confirm (median); held-out "
                            f"confirm {fmt('confirm', 'held_out')}, in-a-row {fmt('in-a-row', 'held_out')}, "
-                           f"confirm-0.95 {fmt('confirm-0.95', 'held_out')}")
+                           f"{MAKE_DEMO} {fmt(MAKE_DEMO, 'held_out')}")
     print(body)
     return 0
 
