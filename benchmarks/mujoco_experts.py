@@ -156,7 +156,7 @@ def export(args: argparse.Namespace) -> int:
             continue
         episodes.append(Episode(*(np.asarray(rows[k], dtype=np.float32) for k in ("observations", "actions",
                                                                                  "next_observations")),
-                                terminated=bool(term), truncated=bool(trunc),
+                                terminated=False, truncated=bool(trunc),
                                 rewards=np.asarray(rows["rewards"], dtype=np.float32)))
         returns.append(float(np.sum(rows["rewards"])))
         print(f"trajectory {i}: {len(rows['rewards'])} steps, return {returns[-1]:.1f}", flush=True)

@@ -91,7 +91,8 @@ class AdversarialReward:
     def autograd_losses(self, policy: Batch, expert: Batch, alpha: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """``(total, GAN loss, penalty, mean expert logit, mean policy logit)`` of one step, by autograd
         (scalars; only ``total`` carries a gradient). The penalty is taken over the inputs the logit
-        depends on (the network's ``penalty_inputs``: ``(s, a)``, or ``(s, s')`` for AIRL and the state-only MLP), jointly."""
+        depends on (the network's ``penalty_inputs``: ``(s, a)``, or ``(s, s')`` for AIRL and the
+        state-only MLP), jointly."""
         lam, fields = self.penalty, self.network.penalty_inputs
         gp = torch.zeros((), device=policy.obs.device)
         policy_logits, expert_logits = self.logits(policy), self.logits(expert)

@@ -228,22 +228,20 @@ class MLPDiscriminator(nn.Module):
     def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int], generator: torch.Generator,
                  gamma: float = 0.99, inputs: str = "state-action"):
         super().__init__()
+        self.judges_actions = inputs == "state-action"
         #: The batch fields the logit depends on, in input order (the gradient penalty is taken over them).
-        self.penalty_inputs = ("obs", "act") if inputs == "state-action" else ("obs", "next_obs")
-        width = obs_dim + (act_dim if inputs == "state-action" else obs_dim)
+        self.penalty_inputs = ("obs", "act") if self.judges_actions else ("obs", "next_obs")
+        width = obs_dim + (act_dim if self.judges_actions else obs_dim)
         self.mlp = orthogonal_init_(MLP(width, hidden, 1, nn.Tanh, generator), generator)
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor | None = None,
                 next_weight: torch.Tensor | None = None) -> torch.Tensor:
         """``obs (B, obs_dim)`` and ``act (B, act_dim)`` (or ``next_obs (B, obs_dim)``) -> logits ``(B,)``."""
-        second = act if self.penalty_inputs[1] == "act" else next_obs
-        return self.mlp(torch.cat([obs, second], dim=-1)).squeeze(-1)
+        return self.mlp(torch.cat([obs, act if self.judges_actions else next_obs], dim=-1)).squeeze(-1)
 
     def input_of(self, batch: Batch) -> torch.Tensor:
         """The MLP's input rows of a batch: ``[obs, act]`` (a view, no copy) or ``[obs, next_obs]``."""
-        if self.penalty_inputs[1] == "act":
-            return batch.obs_act
-        return torch.cat([batch.obs, batch.next_obs], dim=-1)
+        return batch.obs_act if self.judges_actions else torch.cat([batch.obs, batch.next_obs], dim=-1)
 
     def logits_with_input_grad(self, x: torch.Tensor, n_grad: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Logits of ``x = [obs, act]`` ``(N, in)`` -> ``(N,)``, and ``d logit / d x`` of the last
