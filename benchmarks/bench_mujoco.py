@@ -475,8 +475,11 @@ def task_table(methods: dict[str, list[dict[str, Any]]], reference: str = "dac")
         reached = [first_reaching(r["curve"]) for r in rs]
         bc = rs[0]["x_key"] != "env_steps"
         ratio = "-"
-        if not bc and method != reference and medians.get(reference) and medians[method]:
-            ratio = f"{medians[method] / medians[reference]:.1f}x"
+        if not bc and method != reference and medians.get(reference):
+            if medians[method]:
+                ratio = f"{medians[method] / medians[reference]:.1f}x"
+            elif rs:   # no seed there yet: each would get there later than the steps it has run
+                ratio = f"> {min(r['steps_done'] for r in rs) / medians[reference]:.1f}x"
         runs = ", ".join(f"s{r['seed']}" + ("" if r["complete"] else f" ({_fmt_steps(r['steps_done'])})")
                          for r in rs)
         seconds = [r["seconds"] for r in rs if r["complete"] and r["seconds"]]

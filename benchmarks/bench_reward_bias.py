@@ -16,9 +16,11 @@ that pays for ending episodes early; ``dac`` learns the absorbing state's reward
 Everything else is ``benchmarks/bench_mujoco.py``'s protocol and run design (4 expert
 trajectories subsampled every 20 steps, paper settings, 10 noise-free evaluation episodes
 every 10k env steps, one resumable run directory per (task, method, seed), here under
-``runs/bench_reward_bias/``). The figure: the three reward functions of D (left) and the
+``runs/bench_reward_bias/``). DAC's and BC's runs are ``bench_mujoco``'s own (the same protocol
+and settings, so they are not run twice): ``dac`` is read from there unless a run of it is
+under ``runs/bench_reward_bias/``. The figure: the three reward functions of D (left) and the
 evaluation return over seeds (right), with the expert's and the random policy's return and
-BC's final return from ``bench_mujoco``'s BC runs where they exist.
+BC's final return where its runs exist.
 """
 from __future__ import annotations
 
@@ -39,6 +41,8 @@ from run_records import carried_note  # noqa: E402
 BIAS_RUNS = ROOT / "runs" / "bench_reward_bias"
 SCRIPT = "benchmarks/bench_reward_bias.py"
 METHODS = ("fixed-gail", "gail", "logd", "dac")
+#: Methods whose runs are bench_mujoco's (its protocol, the same settings) where none is here.
+FROM_MUJOCO = ("dac",)
 SEEDS = 5
 
 
@@ -125,9 +129,12 @@ def combine(args: argparse.Namespace) -> int:
     found = everything.get(args.task, {})
     if not found:
         _fail(f"no {args.task} runs under {args.runs} and none recorded")
-    bc_found = collect(args.bc_runs, args.data) if args.bc_runs.exists() else {}
-    merge_records(bc_found, "bench_mujoco", args)   # BC's runs are bench_mujoco's
-    bc_runs = bc_found.get(args.task, {}).get("bc", [])
+    mujoco = collect(args.mujoco_runs, args.data) if args.mujoco_runs.exists() else {}
+    merge_records(mujoco, "bench_mujoco", args)
+    mujoco = mujoco.get(args.task, {})
+    bc_runs = mujoco.get("bc", [])
+    shared = [m for m in FROM_MUJOCO if m not in found and mujoco.get(m)]
+    found.update({m: mujoco[m] for m in shared})
     try:
         provenance = read_provenance(args.data / f"{args.task}.npz")
     except ValueError as exc:
@@ -136,12 +143,15 @@ def combine(args: argparse.Namespace) -> int:
     figure = out / "plots" / f"{slug}.png"
     plot(found, bc_runs, lines, figure, args.task)
     p = protocol_of({args.task: found})
-    todo = remaining({args.task: found}, (args.task,), args.methods, args.seeds, SCRIPT)
+    todo = remaining({args.task: found}, (args.task,), tuple(m for m in args.methods if m not in shared), args.seeds,
+                     SCRIPT)
     parts = [f"Merged by `python {SCRIPT} --combine` from the runs under `{_relative(args.runs)}` (one process each: "
              f"`python {SCRIPT} --task {args.task} --method M --seed S`). `fixed-gail`: an untrained "
              f"discriminator (D = 0.5 everywhere) with the reward -log(1 - D), no demonstrations (no discriminator "
              f"step runs); `gail`: -log(1 - D), `logd`: log D, both without absorbing states; `dac`: log D - "
-             f"log(1 - D) with learned absorbing states. {p['demos']} expert trajectories subsampled every "
+             f"log(1 - D) with learned absorbing states"
+             + (f" ({', '.join(shared)}: `bench_mujoco`'s runs, the same protocol and settings)" if shared else "")
+             + f". {p['demos']} expert trajectories subsampled every "
              f"{p['subsampling']} steps, paper settings otherwise; evaluation {p['eval_episodes']} noise-free "
              f"episodes every {p['eval_every']} env steps; score 0 = random, 1 = expert "
              f"({lines['random policy']:.0f} and {lines['expert']:.0f} return). The paper: the fixed discriminator "
@@ -169,7 +179,8 @@ def main() -> int:
     parser.add_argument("--combine", action="store_true", help="merge the runs into the report section")
     parser.add_argument("--methods", nargs="+", default=list(METHODS), help="with --combine: the planned methods")
     parser.add_argument("--seeds", type=int, default=SEEDS, help="with --combine: planned seeds 0..N-1")
-    parser.add_argument("--bc-runs", type=Path, default=RUNS, help="with --combine: bench_mujoco's runs (for BC)")
+    parser.add_argument("--mujoco-runs", type=Path, default=RUNS,
+                        help="with --combine: bench_mujoco's runs (BC's, and DAC's where none is here)")
     args = parser.parse_args()
     args.methods = tuple(args.methods)
     if args.status:
