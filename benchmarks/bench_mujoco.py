@@ -56,6 +56,7 @@ TASKS = ("HalfCheetah-v5", "Hopper-v5", "Walker2d-v5", "Ant-v5")
 PLANNED_TASKS = ("HalfCheetah-v5", "Hopper-v5", "Walker2d-v5")
 PLANNED_METHODS = ("dac", "bc")
 PAPER_SEEDS = 10
+GOAL_SEEDS = 3   # the fewest seeds a claim per task rests on
 IMITATION_SEEDS = 3
 THRESHOLD = 0.9
 
@@ -498,6 +499,27 @@ def task_table(methods: dict[str, list[dict[str, Any]]], reference: str = "dac")
          f"ratio to {reference}", "min/run (median)"], rows)
 
 
+def compute_left(found: dict[str, dict[str, list[dict[str, Any]]]], tasks: tuple[str, ...],
+                 seed_counts: tuple[int, ...], budget: int, method: str = "dac") -> str:
+    """What finishing ``method``'s runs (each of ``seed_counts`` seeds per task, ``budget`` env steps
+    each) would take at the rate its runs have had so far (env steps over their wall seconds)."""
+    runs = [r for t in tasks for r in found.get(t, {}).get(method, [])]
+    rates = [r["steps_done"] / r["seconds"] for r in runs if r.get("seconds")]
+    if not rates:
+        return ""
+    done = {(t, r["seed"]): r["steps_done"] for t in tasks for r in found.get(t, {}).get(method, [])}
+    rate = float(np.median(rates))
+
+    def left(seeds: int) -> str:
+        steps = sum(max(0, budget - done.get((t, seed), 0)) for t in tasks for seed in range(seeds))
+        return f"{seeds} seeds: {steps / 1e6:.2f}M env steps, {steps / rate / 3600:.1f} core-hours"
+
+    return (f"Compute left to take `{method}` to {_fmt_steps(budget)} env steps on {len(tasks)} tasks with "
+            + "; with ".join(left(n) for n in sorted(set(seed_counts)))
+            + f" (one run per core, at the median rate of its {len(rates)} runs so far: {rate:.0f} env steps/s, "
+              f"range {min(rates):.0f}-{max(rates):.0f}).")
+
+
 def remaining(found: dict[str, dict[str, list[dict[str, Any]]]], tasks: tuple[str, ...], methods: tuple[str, ...],
               seeds: int, script: str, imitation_seeds: int = 0) -> list[str]:
     """Commands of the planned runs that are missing or not complete: ``methods`` with seeds
@@ -582,6 +604,9 @@ def combine(args: argparse.Namespace) -> int:
     parts.append(f"![normalised score](plots/{plot.name})")
     planned = (f"{len(args.tasks)} tasks x {len(args.methods)} methods x {args.seeds} seeds"
                + (f", imitation-gail x {args.imitation_seeds} seeds" if args.imitation_seeds else ""))
+    left = compute_left(found, args.tasks, (GOAL_SEEDS, args.seeds), args.steps)
+    if left:
+        parts.append(left)
     if todo:
         shown = "\n".join(todo[:40]) + (f"\n... and {len(todo) - 40} more" if len(todo) > 40 else "")
         parts.append(f"Remaining of the planned runs ({planned}): {len(todo)}\n\n```\n{shown}\n```")
