@@ -301,7 +301,7 @@ def collect(runs: Path, data: Path) -> dict[str, dict[str, list[dict[str, Any]]]
             "seed": result["seed"], "curve": [(r[x_key], normalized_score(r["mean_return"], provenance)) for r in evals],
             "returns": [(r[x_key], r["mean_return"]) for r in evals], "x_key": x_key,
             "steps_done": evals[-1][x_key] if evals else 0, "budget": result["steps"],
-            "complete": bool(result.get("complete")), "seconds": None, "command": result["commands"][-1],
+            "complete": bool(result.get("complete")), "seconds": evals[-1].get("seconds") if evals else None, "command": result["commands"][-1],
             "settings": result["settings"], "gym_id": result["gym_id"], "tail": {}})
     for methods in found.values():
         for rs in methods.values():

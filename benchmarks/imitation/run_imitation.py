@@ -254,6 +254,8 @@ def main() -> int:
                   "demo_transitions": int(len(demos["obs"])), "x_key": "bc_steps" if args.algo == "bc" else "env_steps",
                   "commands": [_command()],
                   "versions": _versions(), "revision": _revision(), "evaluations": [], "complete": False}
+    # the wall seconds of earlier sessions, which each evaluation's "seconds" (the run's so far) adds to
+    args.seconds_before = result["evaluations"][-1].get("seconds", 0.0) if result["evaluations"] else 0.0
     signal.signal(signal.SIGINT, _on_signal)
     signal.signal(signal.SIGTERM, _on_signal)
     trainer = (train_bc if args.algo == "bc" else train_adversarial)
@@ -290,7 +292,8 @@ def _revision() -> str:
 
 def _record(args: argparse.Namespace, path: Path, result: dict[str, Any], x: int, row: dict[str, Any],
             started: float, done_before: int) -> None:
-    result["evaluations"].append({result["x_key"]: x, **row})
+    result["evaluations"].append({result["x_key"]: x, **row,
+                                  "seconds": round(args.seconds_before + time.time() - started, 1)})
     result["complete"] = x >= args.steps
     _write_json(path / "result.json", result)
     rate = (x - done_before) / max(1e-9, time.time() - started)
