@@ -592,7 +592,11 @@ def combine(args: argparse.Namespace) -> int:
              f"on the task): its lowest score after the first 0.9 says whether plain TD3's noise-free evaluations "
              f"swing as DAC's do. "
              f"`imitation-gail` (and `-airl`, `-bc`): the imitation library (1.0.1) with PPO, its tuned settings and "
-             f"`allow_variable_horizon=True`, on gymnasium 0.29's -v4 tasks (`benchmarks/imitation/run_imitation.py`)."]
+             f"`allow_variable_horizon=True`, on gymnasium 0.29's -v4 tasks (`benchmarks/imitation/run_imitation.py`)"
+             + (f", evaluated every {p['imitation_eval_every']} env steps (so its first 0.9 lies up to that many env "
+                f"steps after the true crossing). Without absorbing states GAIL's positive reward "
+                f"-log(1 - D) is also a bonus for staying alive, which on Hopper and Walker2d is most of what the "
+                f"expert does." if p["imitation_eval_every"] != "-" else ".")]
     if carried:
         parts.append(carried_note(carried, "benchmarks/results/records/bench_mujoco/"))
     parts.append(experts_table(args.data))
@@ -624,11 +628,13 @@ def combine(args: argparse.Namespace) -> int:
 
 def protocol_of(found: dict[str, dict[str, list[dict[str, Any]]]]) -> dict[str, str]:
     """The settings the project's runs used (``a / b`` where runs differ)."""
-    values: dict[str, set] = {k: set() for k in ("demos", "subsampling", "eval_every", "eval_episodes", "bc_budget")}
+    values: dict[str, set] = {k: set() for k in ("demos", "subsampling", "eval_every", "eval_episodes", "bc_budget",
+                                                 "imitation_eval_every")}
     for methods in found.values():
         for method, rs in methods.items():
             for r in rs:
                 if method.startswith("imitation-"):
+                    values["imitation_eval_every"].add(r["settings"]["eval_every"])
                     continue
                 for k in ("demos", "subsampling", "eval_every", "eval_episodes"):
                     if not (k == "demos" and method.startswith("fixed-")) and not (k == "eval_every" and method == "bc"):
