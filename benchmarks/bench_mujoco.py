@@ -484,6 +484,7 @@ def task_table(methods: dict[str, list[dict[str, Any]]], reference: str = "dac")
         runs = ", ".join(f"s{r['seed']}" + ("" if r["complete"] else f" ({_fmt_steps(r['steps_done'])})")
                          for r in rs)
         seconds = [r["seconds"] for r in rs if r["complete"] and r["seconds"]]
+        rates = [r["steps_done"] / r["seconds"] for r in rs if r.get("seconds")]
         # How well it holds: the lowest evaluation from its first at 0.9 on (a swinging curve shows here).
         after = ", ".join("-" if x0 is None else f"{min(y for x, y in r['curve'] if x >= x0):.2f}"
                           for r, x0 in zip(rs, reached))
@@ -492,11 +493,12 @@ def task_table(methods: dict[str, list[dict[str, Any]]], reference: str = "dac")
                      ", ".join(f"{f:.2f}" for f in finals), f"{np.mean(bests):.2f}" if bests else "-",
                      "-" if bc else f"{_fmt_steps(int(medians[method])) if medians[method] else 'never'} "
                                     f"({sum(s is not None for s in reached)}/{len(rs)} seeds)",
-                     "-" if bc else after, ratio, f"{np.median(seconds) / 60:.1f}" if seconds else "-"])
+                     "-" if bc else after, ratio, f"{np.median(rates):.0f}" if rates else "-",
+                     f"{np.median(seconds) / 60:.1f}" if seconds else "-"])
     return report.markdown_table(
         ["method", "runs (partial: steps so far)", "last score, mean ± std", "per seed", "best score (mean)",
          f"env steps to {THRESHOLD} (median)", f"lowest score after the first {THRESHOLD}, per seed",
-         f"ratio to {reference}", "min/run (median)"], rows)
+         f"ratio to {reference}", "steps/s a run (median; BC: gradient steps)", "min/run (median)"], rows)
 
 
 def compute_left(found: dict[str, dict[str, list[dict[str, Any]]]], tasks: tuple[str, ...],
