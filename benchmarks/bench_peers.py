@@ -44,6 +44,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 from report import markdown_table, write_section  # noqa: E402
 from run_pool import RunPool  # noqa: E402
+from run_records import RunRecords, carried_note  # noqa: E402
 
 TASK = "KukaReach-v0"
 IMITATION_PYTHON = ROOT / ".venv-imitation" / "bin" / "python"
@@ -113,10 +114,42 @@ def budget(args: argparse.Namespace, method: str) -> int:
     return {"dac": args.steps, "bc": args.bc_steps}.get(method, args.adversarial_steps)
 
 
-def complete(args: argparse.Namespace, method: str, seed: int, tag: str = "") -> bool:
-    path = run_dir(args.work, method, seed, tag)
+def run_settings(args: argparse.Namespace, method: str, seed: int, tag: str) -> dict[str, Any]:
+    """What defines a run: a record of it stands for the run only while these are the same."""
+    settings = {"task": TASK, "method": method, "seed": seed, "tag": tag, "demos": args.demos,
+                "budget": budget(args, method), "held_out_episodes": args.held_out_episodes}
+    if method not in ("dac", "bc"):
+        settings["eval_every"] = args.adversarial_eval_every
+    return settings
+
+
+def record_name(method: str, seed: int, tag: str) -> str:
+    return f"{method}{'-' + tag if tag else ''}-s{seed}"
+
+
+def summary(args: argparse.Namespace, method: str, seed: int, tag: str) -> dict[str, Any] | None:
+    """The run's evaluations and result: from its run directory under ``--work`` (a complete one is
+    kept as a record in the repository), else from its record, else ``None``."""
+    path, settings = run_dir(args.work, method, seed, tag), run_settings(args, method, seed, tag)
+    records, name = RunRecords("peers"), record_name(method, seed, tag)
     evals = evaluations(path)
-    return bool(evals) and evals[-1]["x"] >= budget(args, method) and held_out(path) is not None
+    if not evals:
+        carried = records.load(name, settings)
+        return None if carried is None else {**carried.summary, "carried": carried}
+    test = held_out(path)
+    done = evals[-1]["x"] >= budget(args, method) and test is not None
+    found = {"seed": seed, "reach_90": first_reaching(evals, 0.9), "best": max(e["success_rate"] for e in evals),
+             "final": evals[-1]["success_rate"], "last_x": int(evals[-1]["x"]),
+             "held_out": None if test is None else test["success_rate"],
+             "curve": ([e["x"] for e in evals], [e["success_rate"] for e in evals]), "complete": done}
+    if done:
+        records.save(name, settings, found)
+    return found
+
+
+def complete(args: argparse.Namespace, method: str, seed: int, tag: str = "") -> bool:
+    found = summary(args, method, seed, tag)
+    return found is not None and found["complete"]
 
 
 def command(args: argparse.Namespace, method: str, seed: int, tag: str) -> list[str]:
@@ -155,16 +188,13 @@ def train_then_test(path: Path, train: list[str], episodes: int) -> int:
     return 0
 
 
-def mean_success(path: Path) -> float:
-    evals = evaluations(path)
-    return sum(e["success_rate"] for e in evals) / len(evals) if evals else -1.0
-
-
 def chosen_settings(args: argparse.Namespace, algo: str) -> str | None:
-    """The settings that did better on the tuning seed (None until both runs are complete)."""
-    if not all(complete(args, algo, TUNING_SEED, tag) for tag in SETTINGS):
+    """The settings that did better on the tuning seed: the higher mean success over its
+    evaluations (None until both runs are complete)."""
+    runs = {tag: summary(args, algo, TUNING_SEED, tag) for tag in SETTINGS}
+    if not all(r is not None and r["complete"] for r in runs.values()):
         return None
-    return max(SETTINGS, key=lambda tag: mean_success(run_dir(args.work, algo, TUNING_SEED, tag)))
+    return max(SETTINGS, key=lambda tag: sum(runs[tag]["curve"][1]) / len(runs[tag]["curve"][1]))
 
 
 def planned(args: argparse.Namespace) -> list[tuple[str, int, str]]:
@@ -202,30 +232,20 @@ def first_reaching(evals: list[dict[str, Any]], threshold: float) -> int | None:
     return next((int(e["x"]) for e in evals if e["success_rate"] >= threshold), None)
 
 
-def summary(args: argparse.Namespace, method: str, seed: int, tag: str) -> dict[str, Any] | None:
-    path = run_dir(args.work, method, seed, tag)
-    evals = evaluations(path)
-    if not evals:
-        return None
-    test = held_out(path)
-    return {"seed": seed, "reach_90": first_reaching(evals, 0.9), "best": max(e["success_rate"] for e in evals),
-            "final": evals[-1]["success_rate"], "last_x": int(evals[-1]["x"]),
-            "held_out": None if test is None else test["success_rate"],
-            "curve": ([e["x"] for e in evals], [e["success_rate"] for e in evals])}
-
-
 def report(args: argparse.Namespace) -> None:
     from dac_ros.plotting import plot_seed_curves
 
     groups: dict[str, list[dict[str, Any]]] = {}
-    missing = []
+    missing, carried = [], {}
     for method, seed, tag in planned(args):
         s = summary(args, method, seed, tag) if tag != "?" else None
         if s is None:
             missing.append(f"{method}{' (' + tag + ' settings)' if tag not in ('', '?') else ''} seed {seed}")
         if s is not None:
             label = method if not tag else f"{method} ({tag} settings)"
-            groups.setdefault(label, []).append({**s, "complete": complete(args, method, seed, tag)})
+            if "carried" in s:
+                carried[f"{label} seed {seed}"] = s.pop("carried")
+            groups.setdefault(label, []).append(s)
     if not groups:
         raise SystemExit("bench_peers: no runs yet")
     fmt = lambda xs: ", ".join("-" if x is None else (f"{x:.2f}" if isinstance(x, float) else str(x)) for x in xs)  # noqa: E731
@@ -262,6 +282,7 @@ def report(args: argparse.Namespace) -> None:
         f"`{LIBRARY_TUNED}`) compared on seed {TUNING_SEED}; the one with the higher mean success over its "
         f"evaluations ran the other seeds. Both are built with `allow_variable_horizon=True`, which "
         f"biases them: without absorbing states GAIL's reward is a survival bonus.\n\n"
+        + (carried_note(carried, "benchmarks/results/records/peers/") + "\n\n" if carried else "")
         + markdown_table(["method", "seeds", "steps to 90 %", "best", "final", "held-out (final policy)",
                           "steps run"], rows)
         + ("\n\n" + "; ".join(ratios) + "." if ratios else "")
@@ -280,10 +301,12 @@ def status(args: argparse.Namespace) -> None:
         if tag == "?":
             print(f"{method} seed {seed}: waits on the tuning runs (seed {TUNING_SEED})")
             continue
-        path = run_dir(args.work, method, seed, tag)
-        evals = evaluations(path)
-        state = "complete" if complete(args, method, seed, tag) else ("partial" if evals else "not started")
-        last = f", at {evals[-1]['x']:,} of {budget(args, method):,}, success {evals[-1]['success_rate']:.2f}" if evals else ""
+        path, found = run_dir(args.work, method, seed, tag), summary(args, method, seed, tag)
+        state = ("not started" if found is None else "complete" if found["complete"] else "partial")
+        if found is not None and "carried" in found:
+            state += f" (its record, revision {found['carried'].revision})"
+        last = (f", at {found['last_x']:,} of {budget(args, method):,}, success {found['final']:.2f}"
+                if found is not None else "")
         print(f"{path.name:<34} {state}{last}")
 
 

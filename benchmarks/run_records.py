@@ -55,16 +55,16 @@ class RunRecords:
         return self.folder / (name.replace("/", "--") + ".json")
 
     def save(self, name: str, settings: dict[str, Any], summary: dict[str, Any],
-             revision: str | None = None, machine: str | None = None) -> None:
+             revision: str | None = None, machine: str | None = None, measured: str | None = None) -> None:
         """Record run ``name``'s ``summary`` (JSON-able), made with ``settings`` at ``revision`` on
-        ``machine`` (defaults: this checkout's and this machine). An existing record of the same
-        settings and summary is left as it is: the run is the same run."""
+        ``machine`` on the date ``measured`` (defaults: this checkout's, this machine, today). An
+        existing record of the same settings and summary is left as it is: the run is the same run."""
         old = self._read(name)
         if old is not None and old["settings"] == settings and old["summary"] == summary:
             return
         self.folder.mkdir(parents=True, exist_ok=True)
         row = {"run": name, "settings": settings, "revision": revision or report.git_revision(),
-               "measured": time.strftime("%Y-%m-%d", time.gmtime()), "machine": machine or report.machine_description(),
+               "measured": measured or time.strftime("%Y-%m-%d", time.gmtime()), "machine": machine or report.machine_description(),
                "summary": summary}
         self.path(name).write_text(json.dumps(row, indent=1, sort_keys=True) + "\n")
 
