@@ -249,7 +249,7 @@ def report(args: argparse.Namespace) -> None:
     if not groups:
         raise SystemExit("bench_peers: no runs yet")
     fmt = lambda xs: ", ".join("-" if x is None else (f"{x:.2f}" if isinstance(x, float) else str(x)) for x in xs)  # noqa: E731
-    rows, curves, medians = [], {}, {}
+    rows, curves, medians, never = [], {}, {}, {}
     for label, runs in groups.items():
         runs.sort(key=lambda r: r["seed"])
         unit = "gradient steps" if label == "bc" else "env steps"
@@ -261,6 +261,8 @@ def report(args: argparse.Namespace) -> None:
             curves[label] = [r["curve"] for r in runs]
         if all(x is not None for x in reached):
             medians[label] = sorted(reached)[len(reached) // 2]
+        elif all(x is None for x in reached):   # none there yet: each would get there after the steps it ran
+            never[label] = min(r["last_x"] for r in runs)
     PLOT.parent.mkdir(exist_ok=True)
     plot_seed_curves(curves, PLOT, f"{TASK} from {args.demos} scripted demonstrations", "evaluation success rate",
                      hline=0.9)
@@ -270,6 +272,10 @@ def report(args: argparse.Namespace) -> None:
         if label.startswith(("gail", "airl")) and dac:
             ratios.append(f"{label}: {median / dac:.2f}x DAC's env steps to 90 % (medians over seeds, "
                           f"{median} against {dac})")
+    for label, steps in never.items():
+        if label.startswith(("gail", "airl")) and dac:
+            ratios.append(f"{label}: more than {steps / dac:.2f}x DAC's env steps to 90 % (never there in its "
+                          f"{steps} env steps, against DAC's median {dac})")
     seeds = " ".join(map(str, args.seeds))
     body = (
         f"Command: `python benchmarks/bench_peers.py --seeds {seeds} --demos {args.demos} --steps {args.steps} "
