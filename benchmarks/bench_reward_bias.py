@@ -92,6 +92,30 @@ def plot(found: dict[str, list[dict[str, Any]]], bc_runs: list[dict[str, Any]], 
     plt.close(fig)
 
 
+#: Evaluations a run's recent level is averaged over: single noise-free evaluations swing on Hopper.
+RECENT = 5
+
+
+def recent_score(run: dict[str, Any]) -> float | None:
+    """The mean normalised score of the run's last ``RECENT`` evaluations."""
+    tail = [y for _, y in run["curve"][-RECENT:]]
+    return float(np.mean(tail)) if tail else None
+
+
+def findings(found: dict[str, list[dict[str, Any]]], bc_runs: list[dict[str, Any]]) -> str:
+    """What the runs show, in one paragraph: each method's recent level beside the paper's figure."""
+    def level(rs: list[dict[str, Any]]) -> str:
+        values = [v for v in map(recent_score, rs) if v is not None]
+        return ", ".join(f"{v:.2f}" for v in values) if values else "-"
+
+    parts = [f"`{m}` {level(rs)}" for m, rs in found.items()]
+    bc = [r["curve"][-1][1] for r in bc_runs if r["curve"]]
+    return (f"The level each run has settled at: its mean normalised score over its last {RECENT} evaluations "
+            f"(1 = the expert), per seed: " + "; ".join(parts)
+            + (f"; BC's final score {', '.join(f'{v:.2f}' for v in bc)}" if bc else "")
+            + ". The paper: the fixed discriminator at about a third of the expert, above BC.")
+
+
 def table(found: dict[str, list[dict[str, Any]]], bc_runs: list[dict[str, Any]]) -> str:
     rows = []
     for method, rs in [*found.items(), *([("bc (bench_mujoco)", bc_runs)] if bc_runs else [])]:
@@ -143,8 +167,8 @@ def combine(args: argparse.Namespace) -> int:
     figure = out / "plots" / f"{slug}.png"
     plot(found, bc_runs, lines, figure, args.task)
     p = protocol_of({args.task: found})
-    todo = remaining({args.task: found}, (args.task,), tuple(m for m in args.methods if m not in shared), args.seeds,
-                     SCRIPT)
+    own = tuple(m for m in args.methods if m not in shared)   # the methods this script runs
+    todo = remaining({args.task: found}, (args.task,), own, args.seeds, SCRIPT)
     parts = [f"Merged by `python {SCRIPT} --combine` from the runs under `{_relative(args.runs)}` (one process each: "
              f"`python {SCRIPT} --task {args.task} --method M --seed S`). `fixed-gail`: an untrained "
              f"discriminator (D = 0.5 everywhere) with the reward -log(1 - D), no demonstrations (no discriminator "
@@ -157,9 +181,9 @@ def combine(args: argparse.Namespace) -> int:
              f"({lines['random policy']:.0f} and {lines['expert']:.0f} return). The paper: the fixed discriminator "
              f"reached about 1000 return on Hopper, a third of its expert, above BC.",
              *([carried_note(carried, f"benchmarks/results/records/{slug}/")] if carried else []),
-             table(found, bc_runs), f"![reward bias](plots/{figure.name})"]
+             table(found, bc_runs), findings(found, bc_runs), f"![reward bias](plots/{figure.name})"]
     if todo:
-        parts.append(f"Remaining of the planned runs ({len(args.methods)} methods x {args.seeds} seeds): "
+        parts.append(f"Remaining of the planned runs ({len(own)} methods x {args.seeds} seeds): "
                      f"{len(todo)}\n\n```\n" + "\n".join(todo) + "\n```")
     body = "\n\n".join(parts)
     report.write_section(slug, f"Reward bias on {args.task}: a fixed discriminator, GAIL and log D without "
