@@ -301,7 +301,8 @@ def collect(runs: Path, data: Path) -> dict[str, dict[str, list[dict[str, Any]]]
             "seed": result["seed"], "curve": [(r[x_key], normalized_score(r["mean_return"], provenance)) for r in evals],
             "returns": [(r[x_key], r["mean_return"]) for r in evals], "x_key": x_key,
             "steps_done": evals[-1][x_key] if evals else 0, "budget": result["steps"],
-            "complete": bool(result.get("complete")), "seconds": evals[-1].get("seconds") if evals else None, "command": result["commands"][-1],
+            "complete": bool(result.get("complete")), "seconds": evals[-1].get("seconds") if evals else None,
+            "command": result["commands"][-1],
             "settings": result["settings"], "gym_id": result["gym_id"], "tail": {}})
     for methods in found.values():
         for rs in methods.values():
@@ -462,6 +463,11 @@ def _fmt_steps(steps: int | None) -> str:
     return "never" if steps is None else (f"{steps / 1e6:.2f}M" if steps >= 1_000_000 else f"{steps // 1000}k")
 
 
+def rate_of(run: dict[str, Any]) -> float | None:
+    """The run's steps (env steps; BC: gradient steps) a wall-clock second so far, if it timed itself."""
+    return run["steps_done"] / run["seconds"] if run.get("seconds") else None
+
+
 def task_table(methods: dict[str, list[dict[str, Any]]], reference: str = "dac") -> str:
     """Per method: runs, final and best score, env steps to 0.9 and the ratio to ``reference``'s."""
     medians: dict[str, float | None] = {}
@@ -479,12 +485,12 @@ def task_table(methods: dict[str, list[dict[str, Any]]], reference: str = "dac")
         if not bc and method != reference and medians.get(reference):
             if medians[method]:
                 ratio = f"{medians[method] / medians[reference]:.1f}x"
-            elif rs:   # no seed there yet: each would get there later than the steps it has run
+            else:   # no seed there yet: each would get there later than the steps it has run
                 ratio = f"> {min(r['steps_done'] for r in rs) / medians[reference]:.1f}x"
         runs = ", ".join(f"s{r['seed']}" + ("" if r["complete"] else f" ({_fmt_steps(r['steps_done'])})")
                          for r in rs)
         seconds = [r["seconds"] for r in rs if r["complete"] and r["seconds"]]
-        rates = [r["steps_done"] / r["seconds"] for r in rs if r.get("seconds")]
+        rates = [x for x in map(rate_of, rs) if x is not None]
         # How well it holds: the lowest evaluation from its first at 0.9 on (a swinging curve shows here).
         after = ", ".join("-" if x0 is None else f"{min(y for x, y in r['curve'] if x >= x0):.2f}"
                           for r, x0 in zip(rs, reached))
@@ -506,7 +512,7 @@ def compute_left(found: dict[str, dict[str, list[dict[str, Any]]]], tasks: tuple
     """What finishing ``method``'s runs (each of ``seed_counts`` seeds per task, ``budget`` env steps
     each) would take at the rate its runs have had so far (env steps over their wall seconds)."""
     runs = [r for t in tasks for r in found.get(t, {}).get(method, [])]
-    rates = [r["steps_done"] / r["seconds"] for r in runs if r.get("seconds")]
+    rates = [x for x in map(rate_of, runs) if x is not None]
     if not rates:
         return ""
     done = {(t, r["seed"]): r["steps_done"] for t in tasks for r in found.get(t, {}).get(method, [])}

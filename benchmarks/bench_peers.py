@@ -128,23 +128,20 @@ def record_name(method: str, seed: int, tag: str) -> str:
 
 
 def summary(args: argparse.Namespace, method: str, seed: int, tag: str) -> dict[str, Any] | None:
-    """The run's evaluations and result: from its run directory under ``--work`` (a complete one is
-    kept as a record in the repository), else from its record, else ``None``."""
-    path, settings = run_dir(args.work, method, seed, tag), run_settings(args, method, seed, tag)
-    records, name = RunRecords("peers"), record_name(method, seed, tag)
+    """The run's evaluations and result: from its run directory under ``--work``, else from its
+    record (with ``carried``, where it came from), else ``None``. Reads only: ``report`` keeps the
+    complete local runs as records."""
+    path = run_dir(args.work, method, seed, tag)
     evals = evaluations(path)
     if not evals:
-        carried = records.load(name, settings)
+        carried = RunRecords("peers").load(record_name(method, seed, tag), run_settings(args, method, seed, tag))
         return None if carried is None else {**carried.summary, "carried": carried}
     test = held_out(path)
-    done = evals[-1]["x"] >= budget(args, method) and test is not None
-    found = {"seed": seed, "reach_90": first_reaching(evals, 0.9), "best": max(e["success_rate"] for e in evals),
-             "final": evals[-1]["success_rate"], "last_x": int(evals[-1]["x"]),
-             "held_out": None if test is None else test["success_rate"],
-             "curve": ([e["x"] for e in evals], [e["success_rate"] for e in evals]), "complete": done}
-    if done:
-        records.save(name, settings, found)
-    return found
+    return {"seed": seed, "reach_90": first_reaching(evals, 0.9), "best": max(e["success_rate"] for e in evals),
+            "final": evals[-1]["success_rate"], "last_x": int(evals[-1]["x"]),
+            "held_out": None if test is None else test["success_rate"],
+            "curve": ([e["x"] for e in evals], [e["success_rate"] for e in evals]),
+            "complete": evals[-1]["x"] >= budget(args, method) and test is not None}
 
 
 def complete(args: argparse.Namespace, method: str, seed: int, tag: str = "") -> bool:
@@ -236,7 +233,7 @@ def report(args: argparse.Namespace) -> None:
     from dac_ros.plotting import plot_seed_curves
 
     groups: dict[str, list[dict[str, Any]]] = {}
-    missing, carried = [], {}
+    missing, carried, records = [], {}, RunRecords("peers")
     for method, seed, tag in planned(args):
         s = summary(args, method, seed, tag) if tag != "?" else None
         if s is None:
@@ -245,6 +242,8 @@ def report(args: argparse.Namespace) -> None:
             label = method if not tag else f"{method} ({tag} settings)"
             if "carried" in s:
                 carried[f"{label} seed {seed}"] = s.pop("carried")
+            elif s["complete"]:   # this machine's run: kept for the machines that lack its directory
+                records.save(record_name(method, seed, tag), run_settings(args, method, seed, tag), s)
             groups.setdefault(label, []).append(s)
     if not groups:
         raise SystemExit("bench_peers: no runs yet")
