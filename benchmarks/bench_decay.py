@@ -80,6 +80,18 @@ VARIANTS = {
                                                    f"weighted 4, idle {HESITATION}, and the state-only discriminator "
                                                    "D(s, s'): a downward command at the floor moves nothing and "
                                                    "scores as standing still"),
+    f"absorbing-weight-4-idle-{HESITATION}-gp-1-noise-0.2": ([*TELEOP, "--gradient-penalty", "1", "--set",
+                                                             "agent.td3.exploration_noise=0.2"],
+                                                            f"weighted 4, idle {HESITATION}, gradient penalty 1 and "
+                                                            "exploration noise 0.2: the two fastest changes together"),
+    f"absorbing-weight-4-idle-{HESITATION}-gp-1-states": ([*TELEOP, "--gradient-penalty", "1", "--set",
+                                                          "agent.discriminator.inputs=states"],
+                                                         f"weighted 4, idle {HESITATION}, gradient penalty 1 and the "
+                                                         "state-only discriminator D(s, s')"),
+    **{f"absorbing-weight-4-idle-{HESITATION}-disc-lr-{lr}": ([*TELEOP, "--set", f"agent.discriminator.lr={lr}"],
+                                                            f"weighted 4, idle {HESITATION}, and the discriminator's "
+                                                            f"learning rate {lr} (paper: 0.001)")
+       for lr in (0.0003, 0.003)},
     f"absorbing-weight-4-idle-{HESITATION}-bc-{BC_START}": ([*TELEOP, "--set", f"agent.bc_pretrain_steps={BC_START}"],
                                                           f"weighted 4, idle {HESITATION}, and the actor cloned from "
                                                           f"the demonstrations for {BC_START} steps first; it explores "
@@ -117,6 +129,12 @@ def record(work: Path, demos: int) -> Path:
     return session
 
 
+def run_seeds(work: Path) -> set[int]:
+    """The seeds of the run directories under ``work`` (``<variant>-s<seed>``)."""
+    tails = (p.name.rsplit("-s", 1)[1] for p in work.glob("*-s*") if p.is_dir())
+    return {int(t) for t in tails if t.isdigit()}
+
+
 def finished(run_dir: Path, steps: int) -> bool:
     from dac_ros.run_dir import Run
 
@@ -151,7 +169,7 @@ def diagnoses(args: argparse.Namespace) -> dict[str, dict[int, dict[str, Any]]]:
     import json
 
     out: dict[str, dict[int, dict[str, Any]]] = {}
-    for v in args.diagnose:
+    for v in VARIANTS:   # whichever variants this command diagnosed
         for seed in args.seeds:
             run = args.work / "diagnose" / f"{v}-s{seed}"
             if not finished(run, args.diagnose_at):
@@ -304,6 +322,45 @@ def state_only_findings(failures: dict[str, dict[int, dict[str, Any]]]) -> str:
             "seeds.")
 
 
+#: The steps-to-90 % goal for teleoperated demonstrations, and the slack an evaluation is late by: it runs at
+#: the first episode end after its multiple of ``--eval-every``, at most one 50-step episode later.
+SPEED_GOAL, EPISODE_SLACK = 4000, 50
+
+
+def speed_note(runs: dict[str, dict[int, dict[str, Any]]]) -> str:
+    """Which variants reach 90 % soonest: per variant, the median and the slowest seed's env steps to 90 % and
+    how many seeds were there by the ``SPEED_GOAL`` evaluation."""
+    rows, every, spans = [], [], []
+    for variant, by_seed in runs.items():
+        reached = [r["reach_90"] for r in by_seed.values()]
+        if len(reached) < 3:
+            continue
+        hits = sorted(x for x in reached if x is not None)
+        by_goal = sum(x is not None and x <= SPEED_GOAL + EPISODE_SLACK for x in reached)
+        slowest = "never" if len(hits) < len(reached) else str(hits[-1])
+        rows.append((float(np.median(hits)) if hits else float("inf"), [
+            variant, str(len(reached)), f"{np.median(hits):.0f}" if hits else "never", slowest,
+            f"{by_goal} of {len(reached)}"]))
+        if by_goal == len(reached):
+            every.append(variant)
+        if len(hits) == len(reached):
+            spans.append(hits[-1] - hits[0])
+    if not rows:
+        return ""
+    rows.sort(key=lambda r: r[0])
+    medians = [m for m, _ in rows if m != float("inf")]
+    spread = (f" The variants' medians span {medians[0]:.0f}-{medians[-1]:.0f} env steps; within one variant its "
+              f"seeds span {np.median(spans):.0f} (the median over variants of the slowest seed's minus the "
+              "fastest's)." if spans and medians else "")
+    return ("\n\n### Steps to 90 %, fastest first\n\nThe variants with three seeds or more, from the first table. "
+            f"*by {SPEED_GOAL}*: the seeds at 90 % by the evaluation due at {SPEED_GOAL} env steps (it runs at the "
+            f"first episode end after it, up to {EPISODE_SLACK} env steps later).\n\n"
+            + markdown_table(["variant", "seeds", "env steps to 90 % (median)", "slowest seed", f"by {SPEED_GOAL}"],
+                             [r for _, r in rows])
+            + "\n\n" + (f"Every seed by {SPEED_GOAL}: {', '.join(every)}." if every else
+                        f"No variant has every seed at 90 % by {SPEED_GOAL} env steps.") + spread + "\n")
+
+
 def cloned_start_note(runs: dict[str, dict[int, dict[str, Any]]]) -> str:
     """What cloning the actor first did, in words, from the runs of the two cloned-start variants."""
     base, cloned = f"absorbing-weight-4-idle-{HESITATION}", f"absorbing-weight-4-idle-{HESITATION}-bc-{BC_START}"
@@ -393,10 +450,11 @@ def report(args: argparse.Namespace, runs: dict[str, dict[int, dict[str, Any]]],
                      "evaluation success rate", hline=0.9)
     plot_seed_curves(absorbing, PLOT_ABSORBING, "learned reward of the absorbing state, r(s_a, 0)",
                      "absorbing reward", hline=0.0)
-    seeds = " ".join(map(str, args.seeds))
     body = (
-        f"Command: `python benchmarks/bench_decay.py --seeds {seeds} --steps {args.steps} --demos {args.demos}` "
-        f"(one `dac_train` process per run, `--jobs` at a time, one torch thread each; resumable). "
+        f"Command: `python benchmarks/bench_decay.py --steps {args.steps} --demos {args.demos} --report-only` "
+        f"(this section, from every run there is). Runs: `python benchmarks/bench_decay.py --variants V --seeds S "
+        f"--steps {args.steps} --demos {args.demos}` (one `dac_train` process per run, `--jobs` at a time, one "
+        f"torch thread each; resumable; each variant's seeds are in its row). "
         f"{demo_note} Every run: DAC, the paper's settings except the variant's, {args.steps} env steps, "
         f"evaluated every {args.eval_every} env steps on {args.eval_episodes} noise-free episodes of the 50-step task. "
         f"*at 3x*: the first evaluation at or after 3 times the steps to 90 %. *holds*: success there and at the "
@@ -414,7 +472,7 @@ def report(args: argparse.Namespace, runs: dict[str, dict[int, dict[str, Any]]],
         "discriminator that finishing up to w times as often as the operator is still expert-like; the "
         "absorbing reward stays positive and the policy keeps finishing at full speed."
         + f"\n\n![success curves](plots/{PLOT.name})\n\n![absorbing reward](plots/{PLOT_ABSORBING.name})\n"
-        + slow_approach_note(args, profile, failures) + cloned_start_note(runs))
+        + slow_approach_note(args, profile, failures) + cloned_start_note(runs) + speed_note(runs))
     write_section("decay", "Late decay from teleoperated demonstrations", body,
                   {"runs": {v: {str(s): r for s, r in by.items()} for v, by in runs.items()},
                    "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}},
@@ -458,8 +516,10 @@ def main() -> int:
                  f"length median {np.median(lengths):.0f} (range {min(lengths)}-{max(lengths)}), {idle} of them "
                  f"idle (zero action, dropped from the expert buffer) and {hesitant} more with no action component "
                  f"above {HESITATION} (hesitations: the operator's small corrections and the slow ends of its moves).")
+    # The section covers every run there is, whichever variants and seeds this command trained.
+    args.seeds = sorted(set(args.seeds) | run_seeds(args.work))
     runs = {v: {s: r for s in args.seeds if (r := summarise(args.work / f"{v}-s{s}")) is not None}
-            for v in args.variants}
+            for v in VARIANTS}
     layout = make_env(TASK).unwrapped.layout
     report(args, runs, demo_note, action_profile(demos, layout), diagnoses(args))
     return 0

@@ -415,6 +415,7 @@ def plot_tasks(found: dict[str, dict[str, list[dict[str, Any]]]], path: Path, ti
     (``value``: ``curve`` for the score, ``returns`` for the return); BC as a flat line at its
     final value; a log x axis where ``imitation``'s runs go past 3x the others' steps."""
     import matplotlib
+    from dac_ros.plotting import seeds_label
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -434,10 +435,10 @@ def plot_tasks(found: dict[str, dict[str, list[dict[str, Any]]]], path: Path, ti
                 continue
             if rs[0]["x_key"] != "env_steps":   # BC: no environment interaction
                 finals = [c[-1][1] for c in curves]
-                ax.axhline(float(np.mean(finals)), ls=":", color=color, label=f"{method} (final, {len(finals)} seeds)")
+                ax.axhline(float(np.mean(finals)), ls=":", color=color, label=f"{method} (final, {seeds_label(len(finals))})")
                 continue
             x, mean, half, seeds = mean_curve(curves)
-            ax.plot(x, mean, color=color, label=f"{method} ({len(curves)} seeds)")
+            ax.plot(x, mean, color=color, label=f"{method} ({seeds_label(len(curves))})")
             ax.fill_between(x, mean - half, mean + half, color=color, alpha=0.2)
         if hline is not None:
             ax.axhline(hline, color="grey", lw=0.8, ls="--")
@@ -468,25 +469,54 @@ def rate_of(run: dict[str, Any]) -> float | None:
     return run["steps_done"] / run["seconds"] if run.get("seconds") else None
 
 
-def task_table(methods: dict[str, list[dict[str, Any]]], reference: str = "dac") -> str:
-    """Per method: runs, final and best score, env steps to 0.9 and the ratio to ``reference``'s."""
+def medians_to_threshold(methods: dict[str, list[dict[str, Any]]]) -> dict[str, float | None]:
+    """Per method: the median over its seeds that got there of the env steps to the first 0.9."""
     medians: dict[str, float | None] = {}
     for method, rs in methods.items():
-        reached = [first_reaching(r["curve"]) for r in rs]
-        hits = [s for s in reached if s is not None]
+        hits = [s for s in (first_reaching(r["curve"]) for r in rs) if s is not None]
         medians[method] = float(np.median(hits)) if hits else None
+    return medians
+
+
+def ratio_text(methods: dict[str, list[dict[str, Any]]], medians: dict[str, float | None], method: str,
+               reference: str = "dac") -> str:
+    """``method``'s env steps to 0.9 over ``reference``'s (medians); a lower bound where no seed got there."""
+    if method == reference or not medians.get(reference) or methods[method][0]["x_key"] != "env_steps":
+        return "-"
+    if medians[method]:
+        return f"{medians[method] / medians[reference]:.1f}x"
+    # no seed there yet: each would get there later than the steps it has run
+    return f"> {min(r['steps_done'] for r in methods[method]) / medians[reference]:.1f}x"
+
+
+def headline(found: dict[str, dict[str, list[dict[str, Any]]]], reference: str = "dac") -> str:
+    """Per task: the reference's median env steps to 0.9 and each other env-step method's ratio to it."""
+    parts = []
+    for task in sorted(found):
+        methods = found[task]
+        if reference not in methods:
+            continue
+        medians = medians_to_threshold(methods)
+        rs = methods[reference]
+        hits = sum(first_reaching(r["curve"]) is not None for r in rs)
+        ratios = {m: ratio_text(methods, medians, m, reference) for m in methods}
+        peers = [f"{m} {ratio}" for m, ratio in ratios.items() if ratio != "-"]
+        median = medians[reference]
+        parts.append(f"{task.split('-')[0]}: {reference} {THRESHOLD} at {_fmt_steps(int(median) if median else None)} "
+                     f"({hits}/{len(rs)} seeds)" + (f", {', '.join(peers)}" if peers else ""))
+    return "; ".join(parts)
+
+
+def task_table(methods: dict[str, list[dict[str, Any]]], reference: str = "dac") -> str:
+    """Per method: runs, final and best score, env steps to 0.9 and the ratio to ``reference``'s."""
+    medians = medians_to_threshold(methods)
     rows = []
     for method, rs in methods.items():
         finals = [r["curve"][-1][1] for r in rs if r["curve"]]
         bests = [max(y for _, y in r["curve"]) for r in rs if r["curve"]]
         reached = [first_reaching(r["curve"]) for r in rs]
         bc = rs[0]["x_key"] != "env_steps"
-        ratio = "-"
-        if not bc and method != reference and medians.get(reference):
-            if medians[method]:
-                ratio = f"{medians[method] / medians[reference]:.1f}x"
-            else:   # no seed there yet: each would get there later than the steps it has run
-                ratio = f"> {min(r['steps_done'] for r in rs) / medians[reference]:.1f}x"
+        ratio = ratio_text(methods, medians, method, reference)
         runs = ", ".join(f"s{r['seed']}" + ("" if r["complete"] else f" ({_fmt_steps(r['steps_done'])})")
                          for r in rs)
         seconds = [r["seconds"] for r in rs if r["complete"] and r["seconds"]]
@@ -628,7 +658,8 @@ def combine(args: argparse.Namespace) -> int:
     report.write_section("bench_mujoco", "The paper's MuJoCo protocol: DAC, BC and imitation's GAIL", body,
                          {"runs": found, "protocol": {k: v for k, v in vars(args).items()
                                                       if k in ("demos", "subsampling", "eval_every", "eval_episodes",
-                                                               "bc_steps")}})
+                                                               "bc_steps")}},
+                         headline=headline(found))
     print(body)
     print(f"\nwrote the section to {report.REPORT}", file=sys.stderr)
     return 0

@@ -33,9 +33,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import report  # noqa: E402
-from bench_mujoco import (ROOT, RUNS, _fail, _fmt_steps, _relative, add_protocol_arguments, collect,  # noqa: E402
-                          first_reaching, mean_curve, merge_records, protocol_of, remaining, run_once, status,
-                          use_report_dir)
+from bench_mujoco import (ROOT, RUNS, _fail, _fmt_steps, _relative, add_protocol_arguments,  # noqa: E402
+                          collect, first_reaching, mean_curve, merge_records, protocol_of, remaining, run_once,
+                          status, use_report_dir)
 from run_records import carried_note  # noqa: E402
 
 BIAS_RUNS = ROOT / "runs" / "bench_reward_bias"
@@ -49,6 +49,7 @@ SEEDS = 5
 def plot(found: dict[str, list[dict[str, Any]]], bc_runs: list[dict[str, Any]], lines: dict[str, float],
          path: Path, task: str) -> None:
     import matplotlib
+    from dac_ros.plotting import seeds_label
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -73,11 +74,11 @@ def plot(found: dict[str, list[dict[str, Any]]], bc_runs: list[dict[str, Any]], 
         curves = [r["returns"] for r in rs if r["returns"]]
         if curves:
             x, mean, half, _ = mean_curve(curves)
-            line, = right.plot(x, mean, label=f"{method} ({len(curves)} seeds)")
+            line, = right.plot(x, mean, label=f"{method} ({seeds_label(len(curves))})")
             right.fill_between(x, mean - half, mean + half, color=line.get_color(), alpha=0.2)
     if bc_runs:
         right.axhline(float(np.mean([r["returns"][-1][1] for r in bc_runs])), color="k", ls=":",
-                      label=f"BC final ({len(bc_runs)} seeds)")
+                      label=f"BC final ({seeds_label(len(bc_runs))})")
     for label, value in lines.items():
         right.axhline(value, color="grey", lw=0.8, ls="--")
         right.annotate(label, (0, value), textcoords="offset points", xytext=(4, 3), fontsize=7, color="grey")
@@ -102,14 +103,27 @@ def recent_score(run: dict[str, Any]) -> float | None:
     return float(np.mean(tail)) if tail else None
 
 
+def level(rs: list[dict[str, Any]]) -> str:
+    """Each run's mean normalised score over its last ``RECENT`` evaluations, per seed."""
+    values = [v for v in map(recent_score, rs) if v is not None]
+    return ", ".join(f"{v:.2f}" for v in values) if values else "-"
+
+
+def bc_finals(bc_runs: list[dict[str, Any]]) -> list[float]:
+    """Each BC run's final normalised score."""
+    return [r["curve"][-1][1] for r in bc_runs if r["curve"]]
+
+
+def headline(found: dict[str, list[dict[str, Any]]], bc_runs: list[dict[str, Any]]) -> str:
+    bc = bc_finals(bc_runs)
+    return (f"mean score of the last {RECENT} evaluations: " + "; ".join(f"{m} {level(rs)}" for m, rs in found.items())
+            + (f"; BC final {', '.join(f'{v:.2f}' for v in bc)}" if bc else ""))
+
+
 def findings(found: dict[str, list[dict[str, Any]]], bc_runs: list[dict[str, Any]]) -> str:
     """What the runs show, in one paragraph: each method's recent level beside the paper's figure."""
-    def level(rs: list[dict[str, Any]]) -> str:
-        values = [v for v in map(recent_score, rs) if v is not None]
-        return ", ".join(f"{v:.2f}" for v in values) if values else "-"
-
     parts = [f"`{m}` {level(rs)}" for m, rs in found.items()]
-    bc = [r["curve"][-1][1] for r in bc_runs if r["curve"]]
+    bc = bc_finals(bc_runs)
     return (f"The level each run has settled at: its mean normalised score over its last {RECENT} evaluations "
             f"(1 = the expert), per seed: " + "; ".join(parts)
             + (f"; BC's final score {', '.join(f'{v:.2f}' for v in bc)}" if bc else "")
@@ -187,7 +201,8 @@ def combine(args: argparse.Namespace) -> int:
                      f"{len(todo)}\n\n```\n" + "\n".join(todo) + "\n```")
     body = "\n\n".join(parts)
     report.write_section(slug, f"Reward bias on {args.task}: a fixed discriminator, GAIL and log D without "
-                               f"absorbing states, DAC", body, {"runs": found, "bc_runs": bc_runs})
+                               f"absorbing states, DAC", body, {"runs": found, "bc_runs": bc_runs},
+                         headline=headline(found, bc_runs))
     print(body)
     print(f"\nwrote the section to {report.REPORT}", file=sys.stderr)
     return 0

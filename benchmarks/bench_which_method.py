@@ -46,7 +46,9 @@ import subprocess
 import sys
 from pathlib import Path
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
+
+import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -82,6 +84,8 @@ PLANS = {
 #: DAC's settings for teleoperated demonstrations: the README's, measured in the ``decay`` section.
 TELEOP_FLAGS = ("--absorbing-weight", "4", "--idle-action", "0.05")
 METHODS = ("dac", "bc")
+#: Subsampling strides of every plan: every step, and the paper's MuJoCo setting.
+SUBSAMPLING = (1, 20)
 #: What ``dac_train`` says when subsampling leaves no demonstration step (``expert_transitions``).
 NOTHING_LEFT = "no demonstration step is left"
 def plot_path(task: str) -> Path:
@@ -137,6 +141,14 @@ def demo_source(work: Path, task: str, source: str) -> str:
 def cells(args: argparse.Namespace) -> list[tuple[str, int, int]]:
     """(source, count, subsampling), in the order they run."""
     return [(source, count, sub) for source in args.sources for count in args.counts for sub in args.subsampling]
+
+
+def whole_plan(args: argparse.Namespace) -> argparse.Namespace:
+    """``args`` with the task's whole plan of cells, and any cell ``args`` asks for besides."""
+    plan = PLANS[args.task]
+    return argparse.Namespace(**{**vars(args), "sources": [s for s in SOURCES if s in {*plan.sources, *args.sources}],
+                                 "counts": sorted({*plan.counts, *args.counts}),
+                                 "subsampling": sorted({*SUBSAMPLING, *args.subsampling})})
 
 
 def planned(args: argparse.Namespace) -> list[tuple[str, int, int, str, int]]:
@@ -277,10 +289,67 @@ def verdict(dac: list[float], bc: list[float]) -> str:
     """Which method a user should take, from the held-out success of the deployed checkpoints."""
     if not dac or not bc:
         return "-"
-    d, b = sorted(dac)[len(dac) // 2], sorted(bc)[len(bc) // 2]
+    d, b = float(np.median(dac)), float(np.median(bc))
     if abs(d - b) < 0.05:
         return "either"
     return "DAC" if d > b else "BC"
+
+
+def successful_recorded(args: argparse.Namespace, source: str) -> int | None:
+    """How many successful episodes the source's recording here holds (``None``: scripted, or not recorded here)."""
+    if source == "scripted" or not (demos_dir(args.work, args.task, source) / "done").exists():
+        return None
+    from dac_ros.tasks import load_demonstrations
+
+    return len(load_demonstrations(args.task, demo_source(args.work, args.task, source)))
+
+
+class Cell(NamedTuple):
+    """One row of the table: its demonstrations, each method's run summaries and the verdict."""
+
+    source: str
+    count: int
+    subsampling: int
+    dac: list[dict[str, Any]]
+    bc: list[dict[str, Any]]
+    verdict: str
+
+
+def which_method_when(grid: list[Cell], pct: str) -> str:
+    """The "which method when" paragraph, drawn from the cells: where each method wins, how subsampling and the
+    count move each one's held-out success, and what DAC costs in env steps."""
+    def held(method: str, keep) -> str:
+        xs = [r["held_out"] for cell in grid if keep(cell) for r in getattr(cell, method)]
+        return f"{np.median(xs):.2f}" if xs else "-"
+
+    def named(v: str) -> str:
+        found = [f"{c.source} {c.count}{'' if c.subsampling == 1 else f' every {c.subsampling}th step'}"
+                 for c in grid if c.verdict == v]
+        return "; ".join(found) if found else "none"
+
+    counts = sorted({c.count for c in grid})
+    subs = sorted({c.subsampling for c in grid})
+    steps = [r["reach_90"] for c in grid for r in c.dac if r.get("reach_90") is not None]
+    never = sum(r.get("reach_90") is None for c in grid for r in c.dac)
+    drops = [r["best"] - r["final"] for c in grid for r in c.bc if "nothing_to_learn" not in r]
+    lines = [
+        f"**Which method when.** BC is ahead in: {named('BC')}. Within 5 points: {named('either')}"
+        + (". There BC is the one to take: it needs no env step. " if named("either") != "none" else ". ")
+        + "Median held-out success of the deployed checkpoints, BC against DAC: "
+        + "; ".join(f"{n} demonstration{'' if n == 1 else 's'} {held('bc', lambda c, n=n: c.count == n)} against "
+                    f"{held('dac', lambda c, n=n: c.count == n)}" for n in counts) + "; "
+        + "; ".join(f"{'every step' if k == 1 else f'every {k}th step'} "
+                    f"{held('bc', lambda c, k=k: c.subsampling == k)} against "
+                    f"{held('dac', lambda c, k=k: c.subsampling == k)}" for k in subs) + ". ",
+        (f"What DAC costs: a median {np.median(steps):.0f} env steps to {pct} (range {min(steps)}-{max(steps)}) on "
+         "the robot or its simulator" + (f", and {never} of its runs did not get there within their budget"
+                                         if never else "")
+         + "; BC needs no env step, and its gradient steps take seconds. " if steps else ""),
+        (f"BC's best evaluation during training is a median {np.median(drops):.2f} above its last: it falls as it "
+         "trains on; the checkpoint deployed is whichever of the best and the latest does better on the validation "
+         "layouts." if drops else ""),
+    ]
+    return "".join(lines)
 
 
 def report(args: argparse.Namespace) -> None:
@@ -293,24 +362,31 @@ def report(args: argparse.Namespace) -> None:
         """One figure per seed; ``none left`` where subsampling left no demonstration step to learn from."""
         return ", ".join("none left" if "nothing_to_learn" in r else fmt([r[key]]) for r in runs) or "-"
 
-    rows, results, missing, curves, carried = [], {}, [], {}, {}
+    rows, results, missing, curves, carried, grid = [], {}, [], {}, {}, []
+    args = whole_plan(args)   # the section covers every cell, whichever cells this command trained
+    usable = {source: successful_recorded(args, source) for source in args.sources}
     for cell in cells(args):
         source, count, sub = cell
-        per_method = {}
+        per_method, absent = {}, []
         for method in METHODS:
             runs = [summary(args, (*cell, method, seed), carried) for seed in args.seeds]
-            absent = [str(seed) for seed, r in zip(args.seeds, runs) if r is None]
-            if absent:
-                missing.append(f"{source}-{count}-sub{sub} {method} seed{'s' if len(absent) > 1 else ''} "
-                               + ", ".join(absent))
+            gone = [str(seed) for seed, r in zip(args.seeds, runs) if r is None]
+            if gone:
+                absent.append(f"{method} seed{'s' if len(gone) > 1 else ''} {', '.join(gone)}")
             per_method[method] = [r for r in runs if r is not None]
         if not any(per_method.values()):
+            missing.append(f"{source}-{count}-sub{sub}")
             continue
+        if absent:
+            missing.append(f"{source}-{count}-sub{sub} ({'; '.join(absent)})")
         results[f"{source}-{count}-sub{sub}"] = per_method
         dac, bc = per_method["dac"], per_method["bc"]
-        rows.append([source, str(count), str(sub), cell_text(dac, "reach_90"), cell_text(dac, "held_out"),
-                     cell_text(bc, "reach_90"), cell_text(bc, "held_out"),
+        have = usable.get(source)
+        demos = str(count) if have is None or have >= count else f"{have} ({count} asked)"
+        rows.append([source, demos, str(sub),
+                     *(cell_text(runs, key) for runs in (dac, bc) for key in ("reach_90", "best", "final", "held_out")),
                      verdict([r["held_out"] for r in dac], [r["held_out"] for r in bc])])
+        grid.append(Cell(source, count, sub, dac, bc, rows[-1][-1]))
         if dac and sub == 1 and count == max(args.counts):
             curves[f"DAC, {count} {source}"] = [r["curve"] for r in dac]
     if not rows:
@@ -325,10 +401,12 @@ def report(args: argparse.Namespace) -> None:
     task_flags = (f"Every run of this task with `{' '.join(PLANS[args.task].flags)}`. "
                   if PLANS[args.task].flags else "")
     body = (
-        f"Command: `python benchmarks/bench_which_method.py --task {args.task} --sources {' '.join(args.sources)} "
-        f"--counts {' '.join(map(str, args.counts))} --subsampling {' '.join(map(str, args.subsampling))} --seeds "
-        f"{' '.join(map(str, args.seeds))} --steps {args.steps} --bc-steps {args.bc_steps}` (one process per run, "
-        f"resumable). {task_flags}Demonstrations: {args.record} recorded per teleoperated source through the real "
+        f"Command: `python benchmarks/bench_which_method.py --task {args.task} --seeds "
+        f"{' '.join(map(str, args.seeds))} --steps {args.steps} --bc-steps {args.bc_steps} --report-only` (this "
+        f"section, from every run there is). Runs: `python benchmarks/bench_which_method.py --task {args.task} "
+        f"--sources S --counts C --subsampling K --seeds {' '.join(map(str, args.seeds))} --steps {args.steps} "
+        f"--bc-steps {args.bc_steps}` for the cells (one process per run, resumable; without `--sources` and "
+        f"`--counts`: the task's whole plan). {task_flags}Demonstrations: {args.record} recorded per teleoperated source through the real "
         "nodes "
         "(novice and practised: the synthetic 6-DOF operator's presets; keyboard and mouse: a scripted person at "
         "`keyboard_teleop` and at `web_teleop`'s page), the first N successful ones taken; scripted: the scripted "
@@ -344,13 +422,18 @@ def report(args: argparse.Namespace) -> None:
         "median held-out success, `either` within 5 points; `none left`: subsampling kept no demonstration step "
         "(episodes shorter than the stride lose every step but the absorbing one, which BC does not use), so "
         "there is no policy, counted as 0 held-out success.\n\n"
+        "Best and final: the highest and the last evaluation on 50 layouts during training. A source whose "
+        "recording holds fewer successful episodes than a count asks for gives the cell all it has (its demos "
+        "column says how many). "
         f"Of the {len(rows)} cells with runs, DAC is ahead in {tally['DAC']}, BC in {tally['BC']}, and the two are "
         f"within 5 points in {tally['either']}."
         + (" " + carried_note(carried, f"benchmarks/results/records/{section(args.task)}/") if carried else "")
         + "\n\n"
-        + markdown_table(["source", "demos", "subsampling", f"DAC env steps to {pct}", "DAC held-out",
-                          f"BC gradient steps to {pct}", "BC held-out", "verdict"], rows)
-        + ("\n\nNot run yet: " + "; ".join(missing) + "." if missing else "")
+        + markdown_table(["source", "demos", "subsampling", f"DAC env steps to {pct}", "DAC best", "DAC final",
+                          "DAC held-out", f"BC gradient steps to {pct}", "BC best", "BC final", "BC held-out",
+                          "verdict"], rows)
+        + "\n\n" + which_method_when(grid, pct)
+        + ("\n\nNot run yet (cells, or their runs): " + ", ".join(missing) + "." if missing else "")
         + (f"\n\n![DAC success curves](plots/{plot_path(args.task).name})\n" if curves else "\n"))
     headline = (f"{len(rows)} cells: DAC ahead in {tally['DAC']}, BC in {tally['BC']}, within 5 points in "
                 f"{tally['either']}")
@@ -381,7 +464,7 @@ def main() -> int:
     parser.add_argument("--task", choices=sorted(PLANS), default="KukaReach-v0")
     parser.add_argument("--sources", nargs="+", choices=SOURCES, help="default: the task's plan")
     parser.add_argument("--counts", type=int, nargs="+", help="demonstrations per run; default: the task's plan")
-    parser.add_argument("--subsampling", type=int, nargs="+", default=[1, 20])
+    parser.add_argument("--subsampling", type=int, nargs="+", default=list(SUBSAMPLING))
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--steps", type=int, help="DAC's env steps; default: the task's plan")
     parser.add_argument("--bc-steps", type=int, default=5_000, help="BC's gradient steps")

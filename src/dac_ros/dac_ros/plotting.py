@@ -16,6 +16,11 @@ def _pyplot():
     return plt
 
 
+def seeds_label(n: int) -> str:
+    """``"1 seed"``, ``"3 seeds"``: how many runs a curve or line stands for, in a legend."""
+    return f"{n} seed" if n == 1 else f"{n} seeds"
+
+
 def _running_mean(y: np.ndarray, window: int) -> np.ndarray:
     """Mean of the last ``window`` values at each index (fewer at the start), NaNs left out."""
     valid = np.isfinite(y)
@@ -114,7 +119,7 @@ def plot_seed_curves(curves: Mapping[str, Sequence[tuple[Sequence[float], Sequen
         grid = np.unique(np.concatenate([np.asarray(x, float) for x, _ in seeds]))
         ys = np.stack([np.interp(grid, np.asarray(x, float), np.asarray(y, float)) for x, y in seeds])
         mean, half = ys.mean(axis=0), 0.5 * ys.std(axis=0)
-        line, = ax.plot(grid, mean, label=f"{label} ({len(seeds)} seeds)")
+        line, = ax.plot(grid, mean, label=f"{label} ({seeds_label(len(seeds))})")
         ax.fill_between(grid, mean - half, mean + half, color=line.get_color(), alpha=0.2)
     if hline is not None:
         ax.axhline(hline, color="grey", lw=0.8, ls="--")
