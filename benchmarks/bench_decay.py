@@ -13,6 +13,11 @@
    success at 3x the steps to 90 % (the goal: within 5 points of the best there, and at
    the end), and the learned absorbing-state reward along the way (the diagnosis).
 
+What the section needs of a run (its summary), of a diagnosis run (its failure profile) and of
+the recording (its statistics) is kept in ``benchmarks/results/records/decay/``; the section is
+written from the run directories there are here and from those records for the rest, so it
+can be re-written on a machine that has none of the runs.
+
 Writes the section ``decay`` of REPORT.md, ``results/decay.json`` and two plots.
 """
 from __future__ import annotations
@@ -32,6 +37,7 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT / "tools"))
 from report import markdown_table, write_section  # noqa: E402
 from run_pool import run_all  # noqa: E402
+from run_records import Carried, RunRecords, carried_note  # noqa: E402
 
 TASK = "KukaReach-v0"
 #: The idle threshold of the last variants (``--idle-action``), also in the demonstrations' note.
@@ -135,6 +141,11 @@ def run_seeds(work: Path) -> set[int]:
     return {int(t) for t in tails if t.isdigit()}
 
 
+def recorded_seeds() -> set[int]:
+    """The seeds of the recorded runs (``benchmarks/results/records/decay/``)."""
+    return {row["settings"]["seed"] for row in RECORDS.rows().values() if "seed" in row["settings"]}
+
+
 def finished(run_dir: Path, steps: int) -> bool:
     from dac_ros.run_dir import Run
 
@@ -164,21 +175,79 @@ def train_all(args: argparse.Namespace, session: Path) -> None:
                  for v in names for s in args.seeds if not finished(folder / f"{v}-s{s}", steps)], args.jobs)
 
 
-def diagnoses(args: argparse.Namespace) -> dict[str, dict[int, dict[str, Any]]]:
-    """The failure profile of every diagnosis run there is (scored once, kept in its run directory)."""
+RECORDS = RunRecords("decay")
+
+
+def run_settings(args: argparse.Namespace, variant: str, seed: int) -> dict[str, Any]:
+    """What defines a run's result: a record made with other settings is not this run."""
+    return {"task": TASK, "variant": variant, "flags": VARIANTS[variant][0], "seed": seed, "steps": args.steps,
+            "demos": args.demos, "eval_every": args.eval_every, "eval_episodes": args.eval_episodes}
+
+
+def run_summary(args: argparse.Namespace, variant: str, seed: int, carried: dict[str, Carried]
+                ) -> dict[str, Any] | None:
+    """A run's summary from its directory here (and recorded), or from its record (noted in ``carried``).
+    A run here replaces its record unless the record got further (the run started again elsewhere)."""
+    name, settings = f"{variant}-s{seed}", run_settings(args, variant, seed)
+    here, earlier = summarise(args.work / name), RECORDS.load(name, settings)
+    if earlier is not None and (here is None or earlier.summary["last_step"] > here["last_step"]):
+        carried[name] = earlier
+        return earlier.summary
+    if here is not None:
+        RECORDS.save(name, settings, here)
+    return here
+
+
+def diagnoses(args: argparse.Namespace, carried: dict[str, Carried]) -> dict[str, dict[int, dict[str, Any]]]:
+    """The failure profile of every diagnosis run there is (scored once, kept in its run directory and
+    recorded), or recorded."""
     import json
 
     out: dict[str, dict[int, dict[str, Any]]] = {}
     for v in VARIANTS:   # whichever variants this command diagnosed
         for seed in args.seeds:
             run = args.work / "diagnose" / f"{v}-s{seed}"
+            name = f"diagnose-{v}-s{seed}"
+            settings = {**run_settings(args, v, seed), "steps": args.diagnose_at, "held_out": HELD_OUT}
             if not finished(run, args.diagnose_at):
+                earlier = RECORDS.load(name, settings)
+                if earlier is not None:
+                    carried[name] = earlier
+                    out.setdefault(v, {})[seed] = earlier.summary
                 continue
             kept = run / "failures.json"
             if not kept.exists():
                 kept.write_text(json.dumps(failure_profile(run / "checkpoints" / "latest.pt", HELD_OUT)) + "\n")
             out.setdefault(v, {})[seed] = json.loads(kept.read_text())
+            RECORDS.save(name, settings, out[v][seed])
     return out
+
+
+def recording_facts(args: argparse.Namespace, session: Path) -> tuple[dict[str, Any], Carried | None]:
+    """The recording's note and action profile: from the recording here (and recorded), or from its record
+    (returned with it)."""
+    settings = {"task": TASK, "demos": args.demos, "operator": "novice"}
+    if not (session / "done").exists() and not any(session.glob("*/metadata.yaml")):
+        earlier = RECORDS.load("recording", settings)
+        if earlier is None:
+            raise SystemExit(f"bench_decay: no recording in {session} and none recorded; run it without "
+                             "--report-only to record one")
+        return earlier.summary, earlier
+    from dac_ros.core.absorbing import IDLE_ACTION
+    from dac_ros.tasks import load_demonstrations, make_env
+
+    demos = load_demonstrations(TASK, session)
+    lengths = [len(d) for d in demos]
+    largest = [np.abs(d.actions).max(axis=1) for d in demos]
+    idle = sum(int((a <= IDLE_ACTION).sum()) for a in largest)
+    hesitant = sum(int(((a > IDLE_ACTION) & (a <= HESITATION)).sum()) for a in largest)
+    note = (f"Demonstrations: {len(demos)} episodes by the synthetic operator (novice), {sum(lengths)} steps, "
+            f"length median {np.median(lengths):.0f} (range {min(lengths)}-{max(lengths)}), {idle} of them "
+            f"idle (zero action, dropped from the expert buffer) and {hesitant} more with no action component "
+            f"above {HESITATION} (hesitations: the operator's small corrections and the slow ends of its moves).")
+    facts = {"note": note, "profile": action_profile(demos, make_env(TASK).unwrapped.layout)}
+    RECORDS.save("recording", settings, facts)
+    return facts, None
 
 
 #: The absorbing-reward curve keeps one episode per this many env steps (the plot's resolution).
@@ -422,7 +491,8 @@ def slow_approach_note(args: argparse.Namespace, profile: list[list[str]],
 
 
 def report(args: argparse.Namespace, runs: dict[str, dict[int, dict[str, Any]]], demo_note: str,
-           profile: list[list[str]], failures: dict[str, dict[int, dict[str, Any]]]) -> None:
+           profile: list[list[str]], failures: dict[str, dict[int, dict[str, Any]]],
+           carried: dict[str, Carried]) -> None:
     from dac_ros.plotting import plot_seed_curves
 
     table, curves, absorbing, headline = [], {}, {}, []
@@ -455,7 +525,8 @@ def report(args: argparse.Namespace, runs: dict[str, dict[int, dict[str, Any]]],
         f"(this section, from every run there is). Runs: `python benchmarks/bench_decay.py --variants V --seeds S "
         f"--steps {args.steps} --demos {args.demos}` (one `dac_train` process per run, `--jobs` at a time, one "
         f"torch thread each; resumable; each variant's seeds are in its row). "
-        f"{demo_note} Every run: DAC, the paper's settings except the variant's, {args.steps} env steps, "
+        + (carried_note(carried, "benchmarks/results/records/decay/") + " " if carried else "")
+        + f"{demo_note} Every run: DAC, the paper's settings except the variant's, {args.steps} env steps, "
         f"evaluated every {args.eval_every} env steps on {args.eval_episodes} noise-free episodes of the 50-step task. "
         f"*at 3x*: the first evaluation at or after 3 times the steps to 90 %. *holds*: success there and at the "
         f"end within 5 points of the run's best (the goal).\n\n"
@@ -504,24 +575,16 @@ def main() -> int:
     if not args.report_only:
         session = record(args.work, args.demos)
         train_all(args, session)
-    from dac_ros.core.absorbing import IDLE_ACTION
-    from dac_ros.tasks import load_demonstrations, make_env
-
-    demos = load_demonstrations(TASK, session)
-    lengths = [len(d) for d in demos]
-    largest = [np.abs(d.actions).max(axis=1) for d in demos]
-    idle = sum(int((a <= IDLE_ACTION).sum()) for a in largest)
-    hesitant = sum(int(((a > IDLE_ACTION) & (a <= HESITATION)).sum()) for a in largest)
-    demo_note = (f"Demonstrations: {len(demos)} episodes by the synthetic operator (novice), {sum(lengths)} steps, "
-                 f"length median {np.median(lengths):.0f} (range {min(lengths)}-{max(lengths)}), {idle} of them "
-                 f"idle (zero action, dropped from the expert buffer) and {hesitant} more with no action component "
-                 f"above {HESITATION} (hesitations: the operator's small corrections and the slow ends of its moves).")
-    # The section covers every run there is, whichever variants and seeds this command trained.
-    args.seeds = sorted(set(args.seeds) | run_seeds(args.work))
-    runs = {v: {s: r for s in args.seeds if (r := summarise(args.work / f"{v}-s{s}")) is not None}
+    carried: dict[str, Carried] = {}
+    facts, facts_carried = recording_facts(args, session)
+    if facts_carried is not None:   # the recording is not here: its statistics come from its record
+        facts["note"] += (f" (The recording's statistics are carried from its record, revision "
+                          f"{facts_carried.revision}, {facts_carried.measured}.)")
+    # The section covers every run there is, here or recorded, whichever variants and seeds this command trained.
+    args.seeds = sorted(set(args.seeds) | run_seeds(args.work) | recorded_seeds())
+    runs = {v: {s: r for s in args.seeds if (r := run_summary(args, v, s, carried)) is not None}
             for v in VARIANTS}
-    layout = make_env(TASK).unwrapped.layout
-    report(args, runs, demo_note, action_profile(demos, layout), diagnoses(args))
+    report(args, runs, facts["note"], facts["profile"], diagnoses(args, carried), carried)
     return 0
 
 

@@ -296,12 +296,20 @@ def verdict(dac: list[float], bc: list[float]) -> str:
 
 
 def successful_recorded(args: argparse.Namespace, source: str) -> int | None:
-    """How many successful episodes the source's recording here holds (``None``: scripted, or not recorded here)."""
-    if source == "scripted" or not (demos_dir(args.work, args.task, source) / "done").exists():
+    """How many successful episodes the source's recording holds: counted in the recording here (and
+    recorded), or read from its record where the cells were run elsewhere (``None``: scripted, or no
+    recording of it anywhere)."""
+    if source == "scripted":
         return None
+    name, settings = f"recording-{source}", {"task": args.task, "source": source, "recorded": args.record}
+    if not (demos_dir(args.work, args.task, source) / "done").exists():
+        earlier = records(args).load(name, settings)
+        return None if earlier is None else earlier.summary["successful"]
     from dac_ros.tasks import load_demonstrations
 
-    return len(load_demonstrations(args.task, demo_source(args.work, args.task, source)))
+    successful = len(load_demonstrations(args.task, demo_source(args.work, args.task, source)))
+    records(args).save(name, settings, {"successful": successful})
+    return successful
 
 
 class Cell(NamedTuple):

@@ -59,6 +59,7 @@ class RunRecords:
         """Record run ``name``'s ``summary`` (JSON-able), made with ``settings`` at ``revision`` on
         ``machine`` on the date ``measured`` (defaults: this checkout's, this machine, today). An
         existing record of the same settings and summary is left as it is: the run is the same run."""
+        settings, summary = json.loads(json.dumps(settings)), json.loads(json.dumps(summary))   # as read back
         old = self._read(name)
         if old is not None and old["settings"] == settings and old["summary"] == summary:
             return

@@ -40,6 +40,11 @@ def test_saving_the_same_run_again_keeps_its_revision_and_date(tmp_path):
     records.save("r", SETTINGS, {**SUMMARY, "held_out": 0.5}, revision="new0002")   # measured again: replaced
     assert records.load("r", SETTINGS).revision == "new0002"
 
+    records.save("r", SETTINGS, {**SUMMARY, "held_out": 0.5, "first": (250, 0.1)}, revision="new0003")
+    # The same run again, with tuples where the record read back has lists: still the same run.
+    records.save("r", SETTINGS, {**SUMMARY, "held_out": 0.5, "first": (250, 0.1)}, revision="new0004")
+    assert records.load("r", SETTINGS).revision == "new0003"
+
 
 @pytest.mark.parametrize("text", ["{not json", json.dumps({"settings": {}}), json.dumps([1, 2])])
 def test_a_damaged_record_is_a_one_line_error_naming_it(tmp_path, text):
