@@ -278,7 +278,8 @@ def report(args: argparse.Namespace) -> None:
     seeds = " ".join(map(str, args.seeds))
     body = (
         f"Command: `python benchmarks/bench_peers.py --seeds {seeds} --demos {args.demos} --steps {args.steps} "
-        f"--adversarial-steps {args.adversarial_steps} --jobs {args.jobs}` (one process per run, resumable; "
+        f"--adversarial-steps {args.adversarial_steps} --report-only` (this section, from every run there is). "
+        f"Runs: the same without `--report-only` (`--jobs` runs at a time, one process per run, resumable; "
         f"the library's runs in `.venv-imitation`, made by `bash benchmarks/imitation/setup.sh`). "
         f"{args.demos} scripted demonstrations (noise 0.1) per seed, the same file for every method; "
         f"evaluations on 50 noise-free layouts (reset seeds 1,000,000 + i), the final policy then on "
