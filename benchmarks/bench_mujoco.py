@@ -538,14 +538,20 @@ def task_table(methods: dict[str, list[dict[str, Any]]], reference: str = "dac")
 
 
 def compute_left(found: dict[str, dict[str, list[dict[str, Any]]]], tasks: tuple[str, ...],
-                 seed_counts: tuple[int, ...], budget: int, method: str = "dac") -> str:
+                 seed_counts: tuple[int, ...], budget: int, carried: dict[str, Carried],
+                 method: str = "dac") -> str:
     """What finishing ``method``'s runs (each of ``seed_counts`` seeds per task, ``budget`` env steps
-    each) would take at the rate its runs have had so far (env steps over their wall seconds)."""
+    each) would take here at the rate its runs have had so far (env steps over their wall seconds).
+    A partial run here resumes from its checkpoint; one known only from its record (``carried``: its
+    run directory is on another machine, or gone) starts again from 0."""
     runs = [r for t in tasks for r in found.get(t, {}).get(method, [])]
     rates = [x for x in map(rate_of, runs) if x is not None]
     if not rates:
         return ""
-    done = {(t, r["seed"]): r["steps_done"] for t in tasks for r in found.get(t, {}).get(method, [])}
+    done = {(t, r["seed"]): r["steps_done"] for t in tasks for r in found.get(t, {}).get(method, [])
+            if r["complete"] or f"{t}/{method}-s{r['seed']}" not in carried}
+    restart = sorted(f"{t} seed {r['seed']}" for t in tasks for r in found.get(t, {}).get(method, [])
+                     if (t, r["seed"]) not in done)
     rate = float(np.median(rates))
 
     def left(seeds: int) -> str:
@@ -555,7 +561,9 @@ def compute_left(found: dict[str, dict[str, list[dict[str, Any]]]], tasks: tuple
     return (f"Compute left to take `{method}` to {_fmt_steps(budget)} env steps on {len(tasks)} tasks with "
             + "; with ".join(left(n) for n in sorted(set(seed_counts)))
             + f" (one run per core, at the median rate of its {len(rates)} runs so far: {rate:.0f} env steps/s, "
-              f"range {min(rates):.0f}-{max(rates):.0f}).")
+              f"range {min(rates):.0f}-{max(rates):.0f})"
+            + (f"; the partial runs known here only from their records start again from 0 ({', '.join(restart)})"
+               if restart else "") + ".")
 
 
 def remaining(found: dict[str, dict[str, list[dict[str, Any]]]], tasks: tuple[str, ...], methods: tuple[str, ...],
@@ -646,7 +654,7 @@ def combine(args: argparse.Namespace) -> int:
     parts.append(f"![normalised score](plots/{plot.name})")
     planned = (f"{len(args.tasks)} tasks x {len(args.methods)} methods x {args.seeds} seeds"
                + (f", imitation-gail x {args.imitation_seeds} seeds" if args.imitation_seeds else ""))
-    left = compute_left(found, args.tasks, (GOAL_SEEDS, args.seeds), args.steps)
+    left = compute_left(found, args.tasks, (GOAL_SEEDS, args.seeds), args.steps, carried)
     if left:
         parts.append(left)
     if todo:
