@@ -52,7 +52,7 @@ RULES = {"in-a-row": [], "confirm": CONFIRM, MAKE_DEMO: [*CONFIRM, "--stop-at-su
 #: The success the first column times every rule to.
 FIRST = 0.9
 #: make demo's learner settings (tools/demo.py's defaults), with the stop at 0.9 that the rules vary.
-SETTINGS = ["--absorbing-weight", "4", "--idle-action", "0.05", "--steps", "10000", "--eval-every", "500",
+SETTINGS = ["--preset", "teleop", "--steps", "10000", "--eval-every", "500",
             "--dense-eval-every", "0", "--eval-episodes", "30", "--stop-at-success", "0.9", "--stop-patience", "3",
             "--checkpoint-every", "1000"]
 HELD_OUT = 100
@@ -150,8 +150,8 @@ def main() -> int:
     body = (
         f"Command: `python benchmarks/bench_stop_rule.py --seeds {' '.join(map(str, args.seeds))}` (one `dac_train` "
         f"process per run, one at a time, one torch thread). {args.demos} novice demonstrations recorded once "
-        "through the nodes; DAC in-process with `make demo`'s learner settings (absorbing weight 4, idle action "
-        "0.05, 30 noise-free layouts every 500 env steps, stop with patience 3 at 0.9 unless the rule says otherwise, at most 10,000 env "
+        "through the nodes; DAC in-process with `make demo`'s learner settings (`--preset teleop`, "
+        "30 noise-free layouts every 500 env steps, stop with patience 3 at 0.9 unless the rule says otherwise, at most 10,000 env "
         "steps). `in-a-row`: 3 evaluations in a row, 500 env steps apart, on the same 30 layouts. `confirm` "
         "(`--stop-confirm --eval-give-up`): an evaluation at 0.9 or more is followed at once by "
         "the same policy on 30 fresh layouts, then 30 more, and an evaluation gives up once 0.9 is out of reach. "

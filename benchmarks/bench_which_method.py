@@ -27,8 +27,8 @@ Each task has its plan (``PLANS``): Kuka-Reach every source, 1, 4 and 20 demonst
    ``--steps`` env steps and BC for ``--bc-steps`` gradient steps, evaluated on 50 layouts as
    ``dac_train`` does (Kuka-Reach: every 1000 env steps, every 250 before 5000; Kuka-PushNext:
    every 10,000). DAC learns from teleoperated
-   demonstrations with the settings the README gives for them (``TELEOP_FLAGS``), from the
-   scripted ones with the paper's.
+   demonstrations with the settings the README gives for them (``Plan.teleop_flags``: on
+   Kuka-Reach the teleop preset), from the scripted ones with the paper's.
 3. The checkpoint a user would deploy, ``best.pt`` or ``latest.pt`` chosen on 50 validation
    layouts (``dac_ros.selection``, as ``make demo`` chooses), is then tested on 100 held-out
    layouts (reset seeds 3,000,000 + i), which chose nothing.
@@ -72,17 +72,22 @@ class Plan:
     steps: int
     threshold: float = 0.9   # the success a run is timed to (the issue's goal for the task)
     flags: tuple[str, ...] = ()
+    #: DAC's flags for teleoperated demonstrations (from scripted ones: the paper's settings).
+    teleop_flags: tuple[str, ...] = ("--preset", "teleop")
 
 
 PLANS = {
+    # DAC from teleoperated demonstrations: the teleop preset (dac_ros.core.config.PRESETS), measured in the
+    # ``decay`` section.
     "KukaReach-v0": Plan(SOURCES, (1, 4, 20), record=20, steps=10_000),
-    # The settings of the "DAC and variants on KukaPushNext-v0" section.
+    # The settings of the "DAC and variants on KukaPushNext-v0" section; from teleoperated demonstrations the
+    # absorbing weight and idle threshold of the teleop preset, as measured there (its gradient penalty and
+    # exploration noise were measured on Kuka-Reach only).
     "KukaPushNext-v0": Plan(("novice", "practised", "scripted"), (50,), record=50, steps=200_000, threshold=0.8,
                             flags=("--gamma", "0.95", "--critic-layer-norm", "--eval-every", "10000",
-                                   "--dense-eval-until", "0")),
+                                   "--dense-eval-until", "0"),
+                            teleop_flags=("--absorbing-weight", "4", "--idle-action", "0.05")),
 }
-#: DAC's settings for teleoperated demonstrations: the README's, measured in the ``decay`` section.
-TELEOP_FLAGS = ("--absorbing-weight", "4", "--idle-action", "0.05")
 METHODS = ("dac", "bc")
 #: Subsampling strides of every plan: every step, and the paper's MuJoCo setting.
 SUBSAMPLING = (1, 20)
@@ -168,7 +173,8 @@ def run_name(run: tuple[str, int, int, str, int]) -> str:
 def run_flags(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> list[str]:
     """The ``dac_train`` flags a run adds to its cell's."""
     source, method = run[0], run[3]
-    return [*PLANS[args.task].flags, *(TELEOP_FLAGS if method == "dac" and source != "scripted" else ())]
+    plan = PLANS[args.task]
+    return [*plan.flags, *(plan.teleop_flags if method == "dac" and source != "scripted" else ())]
 
 
 def run_settings(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> dict[str, Any]:
@@ -403,7 +409,7 @@ def report(args: argparse.Namespace) -> None:
         plot_path(args.task).parent.mkdir(exist_ok=True)
         plot_seed_curves(curves, plot_path(args.task), f"{args.task}: DAC by demonstration source (subsampling 1)",
                          "evaluation success rate", hline=PLANS[args.task].threshold)
-    flags = " ".join(TELEOP_FLAGS)
+    flags = " ".join(PLANS[args.task].teleop_flags)
     tally = {v: sum(r[-1] == v for r in rows) for v in ("DAC", "BC", "either")}
     pct = f"{PLANS[args.task].threshold:.0%}".replace("%", " %")
     task_flags = (f"Every run of this task with `{' '.join(PLANS[args.task].flags)}`. "

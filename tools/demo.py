@@ -133,8 +133,7 @@ def train(procs: Processes, args: argparse.Namespace, session: Path, run_dir: Pa
                           f"run_dir:={run_dir}", f"eval_episodes:={args.eval_episodes}",
                           f"eval_every:={args.eval_every}", f"dense_eval_every:={args.eval_every}",
                           f"dense_eval_until:={args.steps}", f"checkpoint_every:={args.eval_every}",
-                          f"agent.expert_absorbing_weight:={float(args.absorbing_weight)}",
-                          f"agent.idle_action:={float(args.idle_action)}",
+                          f"preset:={args.preset}",
                           f"stop_at_success:={float(args.stop_at_success)}", f"stop_patience:={args.stop_patience}",
                           f"stop_confirm:={confirm}", f"eval_give_up:={confirm}",
                           f"threads:={args.threads}")
@@ -208,6 +207,7 @@ def _interrupt(signum: int, frame: object) -> None:
 
 
 def main() -> int:
+    from dac_ros.core.config import PRESET_HELP, PRESETS
     from dac_ros.core.training import LoopConfig
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
@@ -218,14 +218,9 @@ def main() -> int:
                         help="the synthetic operator's skill (see OPERATORS)")
     parser.add_argument("--steps", type=int, default=10000, help="environment-step budget of the training")
     parser.add_argument("--seed", type=int, default=0, help="seed of the operator, the layouts and the learner")
-    parser.add_argument("--absorbing-weight", type=float, default=4.0,
-                        help="the learner's agent.expert_absorbing_weight: 4 for teleoperated demonstrations, "
-                             "which keeps DAC from learning to linger (the paper: 1; benchmarks/REPORT.md, "
-                             "late decay)")
-    parser.add_argument("--idle-action", type=float, default=0.05,
-                        help="the learner's agent.idle_action: 0.05 also drops an operator's hesitations (steps "
-                             "with no action component above it) from the expert buffer (benchmarks/REPORT.md, "
-                             "late decay)")
+    parser.add_argument("--preset", choices=sorted(PRESETS), default="teleop",
+                        help="the learner's agent settings (its preset parameter): " + "; ".join(
+                            f"{k}: {v}" for k, v in PRESET_HELP.items()))
     parser.add_argument("--eval-every", type=int, default=500, help="environment steps between evaluations")
     loop_fields = LoopConfig.__dataclass_fields__
     parser.add_argument("--stop-at-success", type=float, default=STOP_AT_SUCCESS,

@@ -225,6 +225,26 @@ def test_trainer_flags_reach_the_agent_config():
     assert td3["gamma"] == 0.95 and td3["critic_layer_norm"] is True
 
 
+def test_a_preset_sets_the_trainers_defaults_and_the_flags_still_apply():
+    from dac_ros.core.absorbing import IDLE_ACTION
+    from dac_ros.train_cli import parse_args, resolve_settings
+
+    def agent(*flags):
+        return resolve_settings(parse_args(["--task", "point-reach", *flags]))["agent"]
+
+    paper, teleop = agent(), agent("--preset", "teleop")
+    assert (paper["expert_absorbing_weight"], paper["idle_action"], paper["discriminator"]["gradient_penalty"],
+            paper["td3"]["exploration_noise"]) == (1.0, IDLE_ACTION, 10.0, 0.1)
+    assert (teleop["expert_absorbing_weight"], teleop["idle_action"], teleop["discriminator"]["gradient_penalty"],
+            teleop["td3"]["exploration_noise"]) == (4.0, 0.05, 1.0, 0.2)
+    assert {k: v for k, v in teleop["td3"].items() if k != "exploration_noise"} == \
+        {k: v for k, v in paper["td3"].items() if k != "exploration_noise"}     # nothing else changes
+    mixed = agent("--preset", "teleop", "--gradient-penalty", "5", "--set", "agent.td3.exploration_noise=0.3")
+    assert mixed["discriminator"]["gradient_penalty"] == 5.0 and mixed["td3"]["exploration_noise"] == 0.3
+    assert mixed["expert_absorbing_weight"] == 4.0
+    assert resolve_settings(parse_args(["--task", "point-reach", "--preset", "teleop"]))["preset"] == "teleop"
+
+
 def test_any_agent_setting_can_be_set_by_its_learner_parameter_name(tmp_path, capsys):
     from dac_ros.train_cli import build_parser, resolve_settings
 

@@ -30,8 +30,10 @@ def test_train_then_resume_then_deploy(node_process, ros_client, tmp_path):
                                         QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE,
                                                    durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
     # The learner comes up first and waits for its simulator, reporting its status meanwhile.
+    # With a preset: its settings are the agent's defaults, a parameter given beside it still applies.
     learner = node_process("dac_ros", "dac_learner", "--ros-args", "-p", "sim_namespaces:=['/s0']",
-                           "-p", f"run_dir:={run_dir}", "-p", "total_steps:=300", *TRAIN)
+                           "-p", f"run_dir:={run_dir}", "-p", "total_steps:=300", *TRAIN,
+                           "-p", "preset:=teleop", "-p", "agent.idle_action:=0.1")
     assert ros_client.spin_until(lambda: len(statuses) > 0, timeout=120), learner.log()[-4000:]
     assert statuses[-1].env_steps == 0 and math.isnan(statuses[-1].eval_success_rate)
     node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", "__ns:=/s0")
@@ -50,6 +52,11 @@ def test_train_then_resume_then_deploy(node_process, ros_client, tmp_path):
     assert all(0.0 <= r["success_rate"] <= 1.0 for r in evals)
     for name in ("config.json", "curve.png", "checkpoints/latest.pt"):
         assert (run_dir / name).is_file(), name
+    settings = json.loads((run_dir / "config.json").read_text())
+    assert settings["parameters"]["preset"] == "teleop"
+    agent_settings = settings["agent"]
+    assert (agent_settings["expert_absorbing_weight"], agent_settings["idle_action"]) == (4.0, 0.1)
+    assert agent_settings["discriminator"]["gradient_penalty"] == 1.0 and agent_settings["td3"]["exploration_noise"] == 0.2
     state = torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=True)
     agent = DACAgent.from_state_dict(state)
     assert agent.env_steps == 300 and agent.td3_steps > 0

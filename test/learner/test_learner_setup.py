@@ -8,7 +8,8 @@ import torch
 
 from dac_ros.core.agent import DACAgent
 from dac_ros.core.config import AgentConfig, TD3Config, variant
-from dac_ros.learner_setup import LearnerPlan, LiveDemonstrations, RunKeeper, open_training, status_numbers
+from dac_ros.learner_setup import (LearnerPlan, LiveDemonstrations, RunKeeper, learner_params, open_training,
+                                   status_numbers)
 from dac_ros.ros_params import ParameterError
 from dac_ros.transitions import Rejected, StepCheck
 
@@ -78,6 +79,22 @@ def test_the_plan_reads_every_setting_from_the_parameter_values_and_names_a_bad_
     if not torch.cuda.is_available():   # a device this machine lacks is refused up front, by name
         with pytest.raises(ParameterError, match="agent.device 'cuda': this machine has no CUDA device"):
             plan(tmp_path, **{"agent.device": "cuda"})
+
+
+def test_a_preset_sets_the_agents_defaults_and_the_parameters_given_still_apply(tmp_path):
+    paper, teleop = plan(tmp_path).agent, plan(tmp_path, preset="teleop").agent
+    assert (paper.expert_absorbing_weight, paper.discriminator.gradient_penalty, paper.td3.exploration_noise) == \
+        (1.0, 10.0, 0.1)
+    assert (teleop.expert_absorbing_weight, teleop.idle_action, teleop.discriminator.gradient_penalty,
+            teleop.td3.exploration_noise) == (4.0, 0.05, 1.0, 0.2)
+    given = plan(tmp_path, preset="teleop", **{"agent.discriminator.gradient_penalty": 10.0}).agent
+    assert given.discriminator.gradient_penalty == 10.0 and given.expert_absorbing_weight == 4.0
+    with pytest.raises(ParameterError, match="parameter preset"):
+        plan(tmp_path, preset="vr")
+    # The node declares the agent's parameters with the preset's defaults.
+    defaults = {p.name: p.default for p in learner_params("teleop", skip=("preset",))}
+    assert "preset" not in defaults and defaults["agent.expert_absorbing_weight"] == 4.0
+    assert defaults["agent.td3.exploration_noise"] == 0.2
 
 
 def test_a_run_directory_is_created_once_ready_and_resumed_with_its_agent(tmp_path):

@@ -45,21 +45,17 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 
-from dac_ros.core.config import VARIANT_FIELDS
 from dac_ros.core.device import cpu_threads
 from dac_ros.core.training import early_stop_note
-from dac_ros.learner import Command, LearnerSettings, Rejected, Reset, Warning
-from dac_ros.learner_setup import (AGENT_DEFAULTS, LOOP_DEFAULTS, LOOP_FROM_SEED, LearnerPlan,
-                                   LiveDemonstrations, RunKeeper, open_deployment, open_training,
-                                   status_numbers)
-from dac_ros.liveness import LivenessConfig, PeerGone
+from dac_ros.learner import Command, Rejected, Reset, Warning
+from dac_ros.learner_setup import (LearnerPlan, LiveDemonstrations, RunKeeper, learner_params, open_deployment,
+                                   open_training, status_numbers)
+from dac_ros.liveness import PeerGone
 from dac_ros.node_runner import KeyedThrottle, finish, run_node
-from dac_ros.ros_params import dataclass_params, declare_all
-from dac_ros.transitions import TransitionRules
+from dac_ros.ros_params import declare_all
 
-PARAMS = (dataclass_params("", LearnerSettings()) + dataclass_params("", LOOP_DEFAULTS, skip=LOOP_FROM_SEED)
-          + dataclass_params("", LivenessConfig()) + dataclass_params("", TransitionRules())
-          + dataclass_params("agent", AGENT_DEFAULTS, skip=VARIANT_FIELDS))
+#: The parameters with the paper's agent defaults (the README's table); a ``preset`` changes the agent's defaults.
+PARAMS = learner_params()
 
 RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
 #: The status is state, not a stream: the latest one is kept for subscribers that join later.
@@ -120,7 +116,8 @@ class DacLearner(Node):
         self._status_type = TrainingStatus
         import torch
 
-        self.plan = LearnerPlan.from_values(declare_all(self, PARAMS))
+        chosen = declare_all(self, [p for p in PARAMS if p.name == "preset"])   # first: it sets the agent's defaults
+        self.plan = LearnerPlan.from_values({**chosen, **declare_all(self, learner_params(chosen["preset"], skip=("preset",)))})
         self.s, self.sims = self.plan.settings, self.plan.sims
         torch.set_num_threads(cpu_threads(self.s.threads))
         self.links = {ns: SimulatorLink(self, ns, self.s.max_step * self.s.control_hz) for ns in self.sims}

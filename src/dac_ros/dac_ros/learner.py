@@ -54,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from dac_ros.core.config import VARIANTS
+from dac_ros.core.config import PRESETS, VARIANTS
 from dac_ros.core.device import THREADS_HELP
 from dac_ros.core.evaluation import EvalResult, cannot_reach, repeat_if_unchanged, version_field
 from dac_ros.core.training import (LoopConfig, confirmation_due, confirming, first_eval_seed, give_up_below,
@@ -552,6 +552,11 @@ class LearnerSettings:
     algo: str = documented("dac", "Algorithm variant (dac, gail, logd, ... as dac_train --algo; not bc).",
                            one_of(*VARIANTS))
     seed: int = documented(0, "Seed of the agent and of the training episodes.")
+    preset: str = documented("paper", "Named agent settings for a kind of demonstrations, as the defaults of the "
+                                      "agent.* parameters (those given still apply): paper = the paper's; teleop = "
+                                      "for demonstrations by people (absorbing weight 4, idle action 0.05, "
+                                      "gradient penalty 1, exploration noise 0.2; see dac_train --preset).",
+                             one_of(*PRESETS))
     run_dir: str = documented("runs/dac_learner", "Run directory (config, metrics, checkpoints, curve); resumed if "
                                                   "it holds a checkpoint.", non_empty)
     checkpoint_every: int = documented(1000, "Environment steps between checkpoints.", positive)

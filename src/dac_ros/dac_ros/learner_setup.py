@@ -19,13 +19,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
-from dac_ros.core.config import AgentConfig, variant
+from dac_ros.core.config import PRESETS, VARIANT_FIELDS, AgentConfig, preset, variant
 from dac_ros.core.training import LoopConfig
 from dac_ros.learner import LearnerSettings, OnlineConfig, OnlineLearner
 from dac_ros.liveness import LivenessConfig
-from dac_ros.ros_params import ParameterError, dataclass_from_params
+from dac_ros.ros_params import Param, ParameterError, dataclass_from_params, dataclass_params
 from dac_ros.run_dir import next_checkpoint_step
 from dac_ros.settings import problems
 from dac_ros.tasks import train_seed
@@ -176,6 +176,14 @@ LOOP_DEFAULTS = LoopConfig()
 LOOP_FROM_SEED = ("train_seed",)
 
 
+def learner_params(preset_name: str = "paper", skip: Sequence[str] = ()) -> list[Param]:
+    """The dac_learner's parameters (``skip``: of its own settings, those to leave out), the agent's defaults
+    those of preset ``preset_name``."""
+    return (dataclass_params("", LearnerSettings(), skip=skip) + dataclass_params("", LOOP_DEFAULTS, skip=LOOP_FROM_SEED)
+            + dataclass_params("", LivenessConfig()) + dataclass_params("", TransitionRules())
+            + dataclass_params("agent", preset(preset_name, AGENT_DEFAULTS), skip=VARIANT_FIELDS))
+
+
 @dataclass
 class LearnerPlan:
     """Every setting of a ``dac_learner`` run, read from its parameter values and checked."""
@@ -196,7 +204,9 @@ class LearnerPlan:
         s: LearnerSettings = dataclass_from_params(LearnerSettings(), "", values)
         loop = dataclass_from_params(LOOP_DEFAULTS, "", values)
         loop.train_seed = train_seed(s.seed)
-        agent = variant(s.algo, dataclass_from_params(AGENT_DEFAULTS, "agent", values))
+        if s.preset not in PRESETS:
+            raise ParameterError(f"parameter preset = {s.preset!r}: not one of {', '.join(PRESETS)}")
+        agent = variant(s.algo, dataclass_from_params(preset(s.preset, AGENT_DEFAULTS), "agent", values))
         bad = problems(agent, "agent.")
         if bad:
             raise ParameterError(f"parameter {bad[0]}")

@@ -3,6 +3,7 @@
     ros2 run dac_ros dac_train                      # Kuka-Reach, 20 scripted demos, DAC, runs/<timestamp>
     ros2 run dac_ros dac_train --algo gail --seed 1 --steps 30000
     ros2 run dac_ros dac_train --task Pendulum-v1 --algo td3
+    ros2 run dac_ros dac_train --demo-source bags/ --preset teleop   # from people's demonstrations
     ros2 run dac_ros dac_train --resume runs/20250101-120000-KukaReach-v0-dac-s0 --steps 40000
 
 A run directory holds ``config.json`` (the resolved settings), ``metrics.jsonl``
@@ -17,6 +18,7 @@ checkpoint. Bad flags, files or folders: one line on stderr, exit 1
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -33,11 +35,12 @@ class Interrupted(Exception):
     """SIGINT or SIGTERM arrived: stop at this step, keep the work."""
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from dac_ros.core.config import VARIANT_HELP, AgentConfig
+def build_parser(preset_name: str = "paper") -> argparse.ArgumentParser:
+    """The flags, their defaults the agent's settings under ``preset_name`` (the paper's by default)."""
+    from dac_ros.core.config import PRESET_HELP, PRESETS, VARIANT_HELP, AgentConfig, preset
     from dac_ros.core.training import LoopConfig
 
-    agent = AgentConfig()  # the flags' defaults are the agent's (the paper's settings)
+    agent = preset(preset_name)  # the flags' defaults are the agent's
     td3, disc = agent.td3, agent.discriminator
     p = argparse.ArgumentParser(prog="dac_train", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -67,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     algo.add_argument("--algo", default="dac", choices=sorted(VARIANT_HELP),
                       help="; ".join(f"{k}: {v}" for k, v in VARIANT_HELP.items()))
     algo.add_argument("--seed", type=int, default=0, help="seed of the agent and the training episodes")
+    algo.add_argument("--preset", default=preset_name, choices=sorted(PRESETS),
+                      help="named agent settings for a kind of demonstrations, as defaults: the flags and --set "
+                           "still apply on top; " + "; ".join(f"{k}: {v}" for k, v in PRESET_HELP.items()))
     algo.add_argument("--absorbing-weight", type=float, default=agent.expert_absorbing_weight,
                       help=AgentConfig.__dataclass_fields__["expert_absorbing_weight"].metadata["help"])
     algo.add_argument("--critic-layer-norm", action="store_true",
@@ -117,9 +123,19 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The command line, read with the defaults of the ``--preset`` it names."""
+    from dac_ros.core.config import PRESETS
+
+    first = argparse.ArgumentParser(add_help=False)
+    first.add_argument("--preset", default="paper")
+    name = first.parse_known_args(argv)[0].preset
+    return build_parser(name if name in PRESETS else "paper").parse_args(argv)   # a bad name: the usage error
+
+
 def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
     """The run's settings as plain JSON (what config.json stores)."""
-    from dac_ros.core.config import VARIANTS, AgentConfig, BCConfig, DiscriminatorConfig, TD3Config, variant
+    from dac_ros.core.config import VARIANTS, BCConfig, preset, variant
     from dac_ros.core.training import LoopConfig
     from dac_ros.ros_params import dataclass_from_params
 
@@ -136,23 +152,28 @@ def resolve_settings(args: argparse.Namespace) -> dict[str, Any]:
                            eval_episodes=args.eval_episodes, train_seed=train_seed(args.seed),
                            stop_at_success=args.stop_at_success, stop_patience=args.stop_patience,
                            stop_confirm=args.stop_confirm, eval_give_up=args.eval_give_up).__dict__,
-        "checkpoint_every": args.checkpoint_every,
+        "checkpoint_every": args.checkpoint_every, "preset": args.preset,
     }
     if args.algo == "bc":
         if args.set:
             raise ValueError(f"--set {args.set[0]}: bc has no agent settings")
+        if args.preset != "paper":
+            raise ValueError(f"--preset {args.preset}: bc has no agent settings")
         settings["bc"] = BCConfig(hidden=hidden, normalize_observations=args.normalize_obs).__dict__
     else:
         assert args.algo in VARIANTS
-        base = AgentConfig(subsampling=subsampling, normalize_observations=args.normalize_obs,
-                           keep_idle_expert_steps=args.keep_idle, idle_action=args.idle_action,
-                           expert_absorbing_weight=args.absorbing_weight, start_steps=args.start_steps, schedule=args.schedule,
-                           updates_per_step=args.updates_per_step, device=args.device,
-                           td3=TD3Config(actor_hidden=hidden, critic_hidden=hidden,
-                                         critic_layer_norm=args.critic_layer_norm, gamma=args.gamma),
-                           discriminator=DiscriminatorConfig(
-                               hidden=tuple(int(h) for h in args.disc_hidden.split(",")), lr=args.disc_lr,
-                               gradient_penalty=args.gradient_penalty))
+        base = preset(args.preset)
+        base = dataclasses.replace(
+            base, subsampling=subsampling, normalize_observations=args.normalize_obs,
+            keep_idle_expert_steps=args.keep_idle, idle_action=args.idle_action,
+            expert_absorbing_weight=args.absorbing_weight, start_steps=args.start_steps, schedule=args.schedule,
+            updates_per_step=args.updates_per_step, device=args.device,
+            td3=dataclasses.replace(base.td3, actor_hidden=hidden, critic_hidden=hidden,
+                                    critic_layer_norm=args.critic_layer_norm or base.td3.critic_layer_norm,
+                                    gamma=args.gamma),
+            discriminator=dataclasses.replace(base.discriminator,
+                                              hidden=tuple(int(h) for h in args.disc_hidden.split(",")),
+                                              lr=args.disc_lr, gradient_penalty=args.gradient_penalty))
         base = dataclass_from_params(base, "agent", agent_overrides(args.set))
         settings["agent"] = variant(args.algo, base).to_dict()
     return settings
@@ -195,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str] | None, stop: StopRequest) -> int:
-    args = build_parser().parse_args(argv)
+    args = parse_args(argv)
     state: dict[str, Any] = {}
     try:
         return _train(args, state, stop)

@@ -196,3 +196,44 @@ def variant(name: str, base: AgentConfig | None = None) -> AgentConfig:
     base = AgentConfig() if base is None else base
     disc = dataclasses.replace(base.discriminator, kind=spec["disc"])
     return dataclasses.replace(base, reward=spec["reward"], absorbing=spec["absorbing"], discriminator=disc)
+
+
+#: Named sets of agent settings for a kind of demonstrations, by their dotted AgentConfig field names (the
+#: dac_learner parameters without ``agent.``). A preset only changes the defaults: flags and parameters given
+#: with it still apply on top. ``teleop``: measured on Kuka-Reach from 20 synthetic-teleop demonstrations over
+#: 10 seeds (benchmark report, late decay: 90 % at a median 3752 env steps, within 5 points of the best at 3x
+#: those steps and at the end on every seed; with the paper's settings the success decays).
+PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "teleop": {"expert_absorbing_weight": 4.0, "idle_action": 0.05, "discriminator.gradient_penalty": 1.0,
+               "td3.exploration_noise": 0.2},
+}
+PRESET_HELP: dict[str, str] = {
+    "paper": "the paper's settings",
+    "teleop": "for demonstrations by people (teleoperation, synthetic_teleop): the demonstrations' absorbing "
+              "transitions weighted 4, steps with no action component above 0.05 dropped as idle, gradient "
+              "penalty 1 (paper: 10), exploration noise 0.2 (TD3: 0.1); keeps DAC from learning to linger "
+              "near the goal as slow demonstrations do (benchmark report, late decay)",
+}
+
+
+def with_settings(config: Any, values: dict[str, Any]) -> Any:
+    """A copy of dataclass instance ``config`` with the ``values`` of dotted field names set
+    (``td3.exploration_noise``: a field of a nested dataclass)."""
+    flat: dict[str, Any] = {}
+    nested: dict[str, dict[str, Any]] = {}
+    for name, value in values.items():
+        head, _, rest = name.partition(".")
+        if rest:
+            nested.setdefault(head, {})[rest] = value
+        else:
+            flat[head] = value
+    return dataclasses.replace(config, **flat,
+                               **{head: with_settings(getattr(config, head), inner) for head, inner in nested.items()})
+
+
+def preset(name: str, base: AgentConfig | None = None) -> AgentConfig:
+    """``base`` (default: the paper's settings) with preset ``name``'s settings."""
+    if name not in PRESETS:
+        raise KeyError(f"unknown preset {name!r}; choose from {sorted(PRESETS)}")
+    return with_settings(AgentConfig() if base is None else base, PRESETS[name])
