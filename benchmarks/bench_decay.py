@@ -89,7 +89,7 @@ VARIANTS = {
     f"absorbing-weight-4-idle-{HESITATION}-gp-1-noise-0.2": ([*TELEOP, "--gradient-penalty", "1", "--set",
                                                              "agent.td3.exploration_noise=0.2"],
                                                             f"weighted 4, idle {HESITATION}, gradient penalty 1 and "
-                                                            "exploration noise 0.2: the two fastest changes together"),
+                                                            "exploration noise 0.2: the two fastest changes together (the teleop preset, `--preset teleop`)"),
     f"absorbing-weight-4-idle-{HESITATION}-gp-1-states": ([*TELEOP, "--gradient-penalty", "1", "--set",
                                                           "agent.discriminator.inputs=states"],
                                                          f"weighted 4, idle {HESITATION}, gradient penalty 1 and the "
