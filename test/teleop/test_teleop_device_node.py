@@ -62,7 +62,9 @@ def test_twist_moves_the_pose_through_the_axis_map_and_a_silent_device_stops_it(
     spin_sending(ros_client, proc, lambda: pub.publish(msg), lambda: stream.poses[-1][0] - start[0] > 0.005,
                  "motion along x")
     moved = stream.poses[-1] - start
-    assert stream.clutch[-1] is True
+    # The clutch is its own topic: its latest message may arrive after the poses that moved.
+    spin_sending(ros_client, proc, lambda: pub.publish(msg), lambda: stream.clutch and stream.clutch[-1] is True,
+                 "the clutch engaged while the device moves")
     assert moved[1] == 0.0
     assert np.isclose(moved[2], -2 * moved[0], rtol=0.05), moved  # z: -0.5 * 0.4 m/s, x: 0.5 * 0.2 m/s
     wait_until_silent_device_stops(ros_client, proc, stream)
