@@ -201,8 +201,8 @@ def variant(name: str, base: AgentConfig | None = None) -> AgentConfig:
 #: Named sets of agent settings for a kind of demonstrations, by their dotted AgentConfig field names (the
 #: dac_learner parameters without ``agent.``). A preset only changes the defaults: flags and parameters given
 #: with it still apply on top. ``teleop``: measured on Kuka-Reach from 20 synthetic-teleop demonstrations over
-#: 10 seeds (benchmark report, late decay: 90 % at a median 3752 env steps, within 5 points of the best at 3x
-#: those steps and at the end on every seed; with the paper's settings the success decays).
+#: 10 seeds (benchmark report, late decay, its variant named for the preset; with the paper's settings the
+#: success decays there).
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "teleop": {"expert_absorbing_weight": 4.0, "idle_action": 0.05, "discriminator.gradient_penalty": 1.0,
