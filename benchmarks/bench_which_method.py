@@ -359,8 +359,9 @@ def which_method_when(grid: list[Cell], pct: str) -> str:
          "the robot or its simulator" + (f", and {never} of its runs did not get there within their budget"
                                          if never else "")
          + "; BC needs no env step, and its gradient steps take seconds. " if steps else ""),
-        (f"BC's best evaluation during training is a median {np.median(drops):.2f} above its last: it falls as it "
-         "trains on; the checkpoint deployed is whichever of the best and the latest does better on the validation "
+        (f"BC's best evaluation during training is a median {np.median(drops):.2f} above its last"
+         + (": it falls as it trains on" if np.median(drops) >= 0.05 else "")
+         + "; the checkpoint deployed is whichever of the best and the latest does better on the validation "
          "layouts." if drops else ""),
     ]
     return "".join(lines)
