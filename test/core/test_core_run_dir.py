@@ -2,7 +2,6 @@
 (dac_ros.run_dir) through the in-process trainer."""
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from dac_ros.synthetic_operator import SyntheticOperator
 from dac_ros.teleop import TeleopConfig, TeleopMapper
