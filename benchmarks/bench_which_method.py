@@ -346,9 +346,14 @@ def which_method_when(grid: list[Cell], pct: str) -> str:
     steps = [r["reach_90"] for c in grid for r in c.dac if r.get("reach_90") is not None]
     never = sum(r.get("reach_90") is None for c in grid for r in c.dac)
     drops = [r["best"] - r["final"] for c in grid for r in c.bc if "nothing_to_learn" not in r]
+    close = [c for c in grid if c.verdict == "either"]
+    lowest = "; ".join(f"{c.source} {c.count}{'' if c.subsampling == 1 else f' every {c.subsampling}th step'} "
+                       f"{min(r['held_out'] for r in c.bc):.2f} against {min(r['held_out'] for r in c.dac):.2f}"
+                       for c in close)
     lines = [
         f"**Which method when.** BC is ahead in: {named('BC')}. Within 5 points: {named('either')}"
-        + (". There BC is the one to take: it needs no env step. " if named("either") != "none" else ". ")
+        + (f". There BC does as well at the median and needs no env step; its lowest seed against DAC's: {lowest}. "
+           if close else ". ")
         + "Median held-out success of the deployed checkpoints, BC against DAC: "
         + "; ".join(f"{n} demonstration{'' if n == 1 else 's'} {held('bc', lambda c, n=n: c.count == n)} against "
                     f"{held('dac', lambda c, n=n: c.count == n)}" for n in counts) + "; "
