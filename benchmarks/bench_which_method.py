@@ -336,9 +336,11 @@ def which_method_when(grid: list[Cell], pct: str) -> str:
         xs = [r["held_out"] for cell in grid if keep(cell) for r in getattr(cell, method)]
         return f"{np.median(xs):.2f}" if xs else "-"
 
+    def label(c: Cell) -> str:
+        return f"{c.source} {c.count}{'' if c.subsampling == 1 else f' every {c.subsampling}th step'}"
+
     def named(v: str) -> str:
-        found = [f"{c.source} {c.count}{'' if c.subsampling == 1 else f' every {c.subsampling}th step'}"
-                 for c in grid if c.verdict == v]
+        found = [label(c) for c in grid if c.verdict == v]
         return "; ".join(found) if found else "none"
 
     counts = sorted({c.count for c in grid})
@@ -346,10 +348,10 @@ def which_method_when(grid: list[Cell], pct: str) -> str:
     steps = [r["reach_90"] for c in grid for r in c.dac if r.get("reach_90") is not None]
     never = sum(r.get("reach_90") is None for c in grid for r in c.dac)
     drops = [r["best"] - r["final"] for c in grid for r in c.bc if "nothing_to_learn" not in r]
+    drop = float(np.median(drops)) if drops else 0.0
     close = [c for c in grid if c.verdict == "either"]
-    lowest = "; ".join(f"{c.source} {c.count}{'' if c.subsampling == 1 else f' every {c.subsampling}th step'} "
-                       f"{min(r['held_out'] for r in c.bc):.2f} against {min(r['held_out'] for r in c.dac):.2f}"
-                       for c in close)
+    lowest = "; ".join(f"{label(c)} {min(r['held_out'] for r in c.bc):.2f} against "
+                       f"{min(r['held_out'] for r in c.dac):.2f}" for c in close)
     lines = [
         f"**Which method when.** BC is ahead in: {named('BC')}. Within 5 points: {named('either')}"
         + (f". There BC does as well at the median and needs no env step; its lowest seed against DAC's: {lowest}. "
@@ -364,8 +366,8 @@ def which_method_when(grid: list[Cell], pct: str) -> str:
          "the robot or its simulator" + (f", and {never} of its runs did not get there within their budget"
                                          if never else "")
          + "; BC needs no env step, and its gradient steps take seconds. " if steps else ""),
-        (f"BC's best evaluation during training is a median {np.median(drops):.2f} above its last"
-         + (": it falls as it trains on" if np.median(drops) >= 0.05 else "")
+        (f"BC's best evaluation during training is a median {drop:.2f} above its last"
+         + (": it falls as it trains on" if drop >= 0.05 else "")
          + "; the checkpoint deployed is whichever of the best and the latest does better on the validation "
          "layouts." if drops else ""),
     ]
