@@ -81,3 +81,14 @@ def test_a_silent_simulator_gets_zero_displacement_once_per_timeout():
     assert d.tick(0.9) == []                                       # once per period, not on every tick
     d.on_transition("/a", "world", GOOD, ACTION, GOOD, 0.0, now=1.0)
     assert set(commands(d.tick(1.2))) == {"/b"}                    # /a spoke at 1.0, /b's zero was at 0.6
+
+
+def test_silence_counts_from_the_reset_asked_at_start_up_not_from_construction():
+    # Discovery can take longer than the timeout: a hold sent before the first answer would step a
+    # lockstep simulator with zero displacement and put a second command in flight.
+    d, _ = driver(timeout=0.5)
+    d.asked("/a", now=2.0)
+    d.asked("/b", now=2.0)
+    assert d.tick(2.4) == []
+    d.on_reset("/a", GOOD, now=2.45)
+    assert set(commands(d.tick(2.6))) == {"/b"}                    # /b's answer is overdue by then

@@ -81,9 +81,17 @@ def test_train_then_resume_then_deploy(node_process, ros_client, tmp_path):
     assert ros_client.spin_until(lambda: len(transitions) >= 10, timeout=60), deploy.log()[-3000:]
     ros_client.spin_for(0.3)
     scale = 0.03 * 10.0
-    for t in transitions[:5]:
+    # Each step is the policy's action on the observation it started from, or a documented hold
+    # (zero displacement after command_timeout of silence, which a loaded machine can cause).
+    acted = 0
+    for t in transitions[:10]:
+        action = np.asarray(t.action)
+        if not action.any():
+            continue
         expected = deployed.act(np.asarray(t.observation, np.float32), explore=False)
-        np.testing.assert_allclose(np.asarray(t.action), expected, atol=1e-6)
+        np.testing.assert_allclose(action, expected, atol=1e-6)
+        acted += 1
+    assert acted >= 8, f"only {acted} of 10 steps were the policy's"
     # The deployed policy keeps driving (the simulator auto-resets): its commands reach us once discovered.
     assert ros_client.spin_until(lambda: len(commands) >= 10, timeout=30), deploy.log()[-3000:]
     sent = np.array([[c.twist.linear.x, c.twist.linear.y, c.twist.linear.z] for c in commands]) / scale

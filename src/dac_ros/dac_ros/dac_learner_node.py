@@ -205,7 +205,8 @@ class DacLearner(Node):
             return
         if self.driver is not None:
             self.started = True
-            for link in self.links.values():  # a first observation for each simulator
+            for sim, link in self.links.items():  # a first observation for each simulator
+                self.driver.asked(sim, time.monotonic())
                 link.reset(self.s.task, seed=-1)
             return
         if self.agent.expert is None and self.agent.config.imitation:

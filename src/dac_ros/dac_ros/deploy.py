@@ -8,7 +8,8 @@ the command is zero displacement (hold still):
 - while paused (the node's ``~/pause`` service);
 - for an observation the step check refuses (wrong size, NaN, outside the layout's bounds,
   a foreign frame): a broken sensor reading must not move the arm;
-- once per ``command_timeout`` for a simulator that sent no observation for that long.
+- once per ``command_timeout`` for a simulator that sent no observation for that long (counted
+  from the last observation, or from the reset the node asked of it at start-up).
 """
 from __future__ import annotations
 
@@ -30,6 +31,10 @@ class PolicyDriver:
         self.paused = False
         self.heard = {sim: now for sim in self.sims}   # last observation (or zero command) per simulator
         self._hold = np.zeros(check.act_dim, np.float32)
+
+    def asked(self, sim: str, now: float) -> None:
+        """A reset was asked of ``sim``: its silence counts from ``now`` (no hold while the answer is due)."""
+        self.heard[sim] = now
 
     def on_reset(self, sim: str, observation: Any, now: float) -> list[Output]:
         """A reset was answered with its first observation."""
