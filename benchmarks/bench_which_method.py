@@ -6,6 +6,7 @@
     python benchmarks/bench_which_method.py --report-only  # the report section from the runs so far
     python benchmarks/bench_which_method.py --sources novice --counts 4 --subsampling 20   # one cell
     python benchmarks/bench_which_method.py --task KukaPushNext-v0 --sources novice      # 50 demos, 200k steps
+    python benchmarks/bench_which_method.py --methods imitation-airl --sources novice --counts 20 --seeds 0
 
 Each task has its plan (``PLANS``): Kuka-Reach every source, 1, 4 and 20 demonstrations and
 10k env steps; Kuka-PushNext the synthetic operators' and the scripted expert's 50 demonstrations,
@@ -24,7 +25,10 @@ Each task has its plan (``PLANS``): Kuka-Reach every source, 1, 4 and 20 demonst
    A count of ``N`` takes the first ``N`` successful episodes of the source.
 2. Runs, one process each, ``--jobs`` at a time, resumable (the same command continues an
    interrupted one): ``dac_train`` for every source x count x subsampling x seed, DAC for
-   ``--steps`` env steps and BC for ``--bc-steps`` gradient steps, evaluated on 50 layouts as
+   ``--steps`` env steps and BC for ``--bc-steps`` gradient steps (with ``--methods imitation-airl
+   imitation-gail``: the imitation library's adversarial methods instead, ``--adversarial-steps``
+   env steps each in ``.venv-imitation``, on the same episodes written to a demonstration file,
+   their final policy tested; ``bash benchmarks/imitation/setup.sh`` makes it), evaluated on 50 layouts as
    ``dac_train`` does (Kuka-Reach: every 1000 env steps, every 250 before 5000; Kuka-PushNext:
    every 10,000). DAC learns from teleoperated
    demonstrations with the settings the README gives for them (``Plan.teleop_flags``: on
@@ -88,7 +92,12 @@ PLANS = {
                                    "--dense-eval-until", "0"),
                             teleop_flags=("--absorbing-weight", "4", "--idle-action", "0.05")),
 }
+#: The project's methods, the table's two column groups and its verdict.
 METHODS = ("dac", "bc")
+#: The imitation library's adversarial methods (``benchmarks/imitation/run_imitation.py`` in ``.venv-imitation``):
+#: name -> (its algorithm, the settings ``bench_peers`` chose for it on its tuning seed, a file of
+#: ``bench_peers.SETTINGS``). They run only when ``--methods`` names them (300k env steps each).
+LIBRARY = {"imitation-airl": ("airl", "kuka"), "imitation-gail": ("gail", "seals-hopper")}
 #: Subsampling strides of every plan: every step, and the paper's MuJoCo setting.
 SUBSAMPLING = (1, 20)
 #: What ``dac_train`` says when subsampling leaves no demonstration step (``expert_transitions``).
@@ -157,8 +166,8 @@ def whole_plan(args: argparse.Namespace) -> argparse.Namespace:
 
 
 def planned(args: argparse.Namespace) -> list[tuple[str, int, int, str, int]]:
-    """Every run: (source, count, subsampling, method, seed)."""
-    return [(*cell, method, seed) for cell in cells(args) for seed in args.seeds for method in METHODS]
+    """Every run of ``--methods``: (source, count, subsampling, method, seed)."""
+    return [(*cell, method, seed) for cell in cells(args) for seed in args.seeds for method in args.methods]
 
 
 def run_dir(args: argparse.Namespace, source: str, count: int, sub: int, method: str, seed: int) -> Path:
@@ -174,15 +183,21 @@ def run_flags(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> 
     """The ``dac_train`` flags a run adds to its cell's."""
     source, method = run[0], run[3]
     plan = PLANS[args.task]
+    if method in LIBRARY:
+        return []
     return [*plan.flags, *(plan.teleop_flags if method == "dac" and source != "scripted" else ())]
 
 
 def run_settings(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> dict[str, Any]:
     """What defines a run's result: a record made with other settings is not this run."""
     source, count, sub, method, seed = run
-    return {"task": args.task, "source": source, "count": count, "subsampling": sub, "method": method,
-            "seed": seed, "budget": budget(args, method), "flags": run_flags(args, run), "recorded": args.record,
-            "validation_episodes": args.validation_episodes, "held_out_episodes": args.held_out_episodes}
+    settings = {"task": args.task, "source": source, "count": count, "subsampling": sub, "method": method,
+                "seed": seed, "budget": budget(args, method), "flags": run_flags(args, run), "recorded": args.record,
+                "validation_episodes": args.validation_episodes, "held_out_episodes": args.held_out_episodes}
+    if method in LIBRARY:   # no checkpoint is chosen: its final policy is tested
+        settings.pop("validation_episodes")
+        settings.update(settings_tag=LIBRARY[method][1], eval_every=args.adversarial_eval_every)
+    return settings
 
 
 def records(args: argparse.Namespace) -> RunRecords:
@@ -195,12 +210,19 @@ def recorded(args: argparse.Namespace, run: tuple[str, int, int, str, int]):
 
 
 def budget(args: argparse.Namespace, method: str) -> int:
-    return args.bc_steps if method == "bc" else args.steps
+    return args.bc_steps if method == "bc" else args.adversarial_steps if method in LIBRARY else args.steps
 
 
 def deployed(path: Path) -> dict[str, Any] | None:
+    """What a complete run deploys: its ``deployed.json``, or (the library's runs) its final policy's held-out
+    test from ``result.json``."""
     out = path / "deployed.json"
-    return json.loads(out.read_text()) if out.exists() else None
+    if out.exists():
+        return json.loads(out.read_text())
+    result = path / "result.json"
+    if result.exists() and "held_out" in (r := json.loads(result.read_text())):
+        return {"revision": r["revision"], "chosen": "final", "held_out": r["held_out"]}
+    return None
 
 
 def progress(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> tuple[list, dict | None, bool]:
@@ -217,9 +239,42 @@ def complete(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> b
     return progress(args, run)[2]
 
 
+def library_demos(args: argparse.Namespace, source: str, count: int, seed: int) -> Path:
+    """The cell's demonstrations as a demonstration file the library's runs read, written once: the episodes
+    ``dac_train --demo-source ... --demos count --seed seed`` loads (scripted: a set per seed)."""
+    out = demos_dir(args.work, args.task, source) / f"{count}{f'-s{seed}' if source == 'scripted' else ''}.npz"
+    if not out.exists():
+        from dac_ros.demo_files import write_npz_demonstrations
+        from dac_ros.tasks import load_demonstrations
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        noise = 0.1 if source == "scripted" else None
+        write_npz_demonstrations(out, load_demonstrations(args.task, demo_source(args.work, args.task, source),
+                                                          count, noise, seed))
+    return out
+
+
+def library_command(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> list[str]:
+    """``run_imitation.py`` for a library method's run, on its cell's demonstration file."""
+    import bench_peers
+
+    source, count, sub, method, seed = run
+    path = run_dir(args, *run)
+    algo, tag = LIBRARY[method]
+    demos = library_demos(args, source, count, seed)
+    return [str(bench_peers.IMITATION_PYTHON), str(HERE / "imitation" / "run_imitation.py"), "--task", args.task,
+            "--algo", algo, "--seed", str(seed), "--steps", str(args.adversarial_steps), "--demos", str(count),
+            "--subsampling", str(sub), "--eval-every", str(args.adversarial_eval_every), "--eval-episodes", "50",
+            "--checkpoint-every", str(args.adversarial_eval_every), "--demo-file", str(demos), "--tag", tag,
+            "--held-out-episodes", str(args.held_out_episodes), "--run-dir", str(path),
+            "--settings", str(bench_peers.SETTINGS[tag](algo))]
+
+
 def command(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> list[str]:
     source, count, sub, method, seed = run
     path = run_dir(args, *run)
+    if method in LIBRARY:
+        return library_command(args, run)
     if (path / "checkpoints" / "latest.pt").exists():
         train = [sys.executable, "-m", "dac_ros.train_cli", "--resume", str(path), "--no-progress"]
     else:
@@ -259,10 +314,36 @@ def train_then_deploy(task: str, path: Path, train: list[str], validation: int, 
     return 0
 
 
+def library_steps_left(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> int:
+    """How many demonstration transitions a library run learns from (its own subsampling of the cell's file);
+    none left: the run is recorded as having nothing to learn, as the project's runs are."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("run_imitation", HERE / "imitation" / "run_imitation.py")
+    runner = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(runner)   # numpy only at import
+    source, count, sub, _, seed = run
+    left = len(runner.subsampled_transitions(runner.load_arrays(library_demos(args, source, count, seed)), count,
+                                             seed, sub)["obs"])
+    if not left:
+        path = run_dir(args, *run)
+        path.mkdir(parents=True, exist_ok=True)
+        (path / "deployed.json").write_text(json.dumps({"nothing_to_learn": f"{NOTHING_LEFT} ({count} episodes, "
+                                                        f"every {sub}th step)"}, indent=1) + "\n")
+    return left
+
+
 def train_all(args: argparse.Namespace) -> None:
+    runs = [run for run in planned(args) if not complete(args, run) and recorded(args, run) is None]
+    if any(run[3] in LIBRARY for run in runs):
+        import bench_peers
+
+        if not bench_peers.IMITATION_PYTHON.exists():
+            raise SystemExit("bench_which_method: the library's methods need .venv-imitation "
+                             "(bash benchmarks/imitation/setup.sh)")
+        runs = [run for run in runs if run[3] not in LIBRARY or library_steps_left(args, run)]
     run_all([(str(run_dir(args, *run).relative_to(args.work)), command(args, run),
-              run_dir(args, *run).with_suffix(".log")) for run in planned(args)
-             if not complete(args, run) and recorded(args, run) is None], args.jobs)
+              run_dir(args, *run).with_suffix(".log")) for run in runs], args.jobs)
 
 
 # ------------------------------------------------------------------ the report
@@ -374,6 +455,53 @@ def which_method_when(grid: list[Cell], pct: str) -> str:
     return "".join(lines)
 
 
+def against_dac(runs: list[dict[str, Any]], dac: list[dict[str, Any]]) -> str:
+    """A library method's env steps to the threshold against DAC's in the same cell (medians over seeds; a seed
+    that never got there counts as later than any that did, and a median that never got there gives a bound)."""
+    def median(rs):
+        return float(np.median([np.inf if r.get("reach_90") is None else r["reach_90"] for r in rs])) if rs else None
+
+    theirs, ours = median(runs), median(dac)
+    if not ours or ours == np.inf or theirs is None:
+        return "-"
+    if theirs == np.inf:
+        return f"> {min(r['curve'][0][-1] for r in runs if r['curve'][0]) / ours:.1f}x"
+    return f"{theirs / ours:.1f}x"
+
+
+def library_table(args: argparse.Namespace, results: dict[str, dict[str, list]], carried: dict,
+                  usable: dict[str, int | None], pct: str) -> str:
+    """The library's adversarial methods on the cells they ran on, beside DAC's figures of the same cell."""
+    fmt = lambda x: "never" if x is None else (f"{x:.2f}" if isinstance(x, float) else str(x))  # noqa: E731
+    rows = []
+    for source, count, sub in cells(args):
+        key = f"{source}-{count}-sub{sub}"
+        for method in LIBRARY:
+            runs = [r for seed in args.seeds if (r := summary(args, (source, count, sub, method, seed), carried))]
+            if not runs:
+                continue
+            results.setdefault(key, {})[method] = runs
+            dac = results.get(key, {}).get("dac", [])
+            have = usable.get(source)
+            rows.append([source, str(count) if have is None or have >= count else f"{have} ({count} asked)", str(sub),
+                         method, ", ".join(str(r["seed"]) for r in runs),
+                         *(", ".join("none left" if "nothing_to_learn" in r else fmt(r[k]) for r in runs)
+                           for k in ("reach_90", "best", "final", "held_out")),
+                         ", ".join(fmt(r["held_out"]) for r in dac) or "-", against_dac(runs, dac)])
+    if not rows:
+        return ""
+    settings = "; ".join(f"{m}: {algo} with the `{tag}` settings" for m, (algo, tag) in LIBRARY.items())
+    return ("The imitation library's adversarial methods (1.0.1, PPO generators, `allow_variable_horizon=True`, in "
+            "`.venv-imitation`; " + settings + ", the settings the peers section chose on its tuning seed) on "
+            "the same demonstration files, on the cells they have run on (`--methods " + " ".join(LIBRARY) +
+            f"`): {args.adversarial_steps} env steps, evaluated every {args.adversarial_eval_every} env steps on "
+            "the same 50 layouts (so their first evaluation at the threshold lies up to that many env steps after "
+            "the crossing), their final policy tested on the held-out layouts (no checkpoint is chosen). "
+            "*against DAC*: their median env steps to " + pct + " over DAC's in the same cell.\n\n"
+            + markdown_table(["source", "demos", "subsampling", "method", "seeds", f"env steps to {pct}", "best",
+                              "final", "held-out (final policy)", "DAC held-out", "against DAC"], rows) + "\n\n")
+
+
 def report(args: argparse.Namespace) -> None:
     from dac_ros.plotting import plot_seed_curves
 
@@ -422,6 +550,7 @@ def report(args: argparse.Namespace) -> None:
     pct = f"{PLANS[args.task].threshold:.0%}".replace("%", " %")
     task_flags = (f"Every run of this task with `{' '.join(PLANS[args.task].flags)}`. "
                   if PLANS[args.task].flags else "")
+    library = library_table(args, results, carried, usable, pct)   # before the carried note: it adds to it
     body = (
         f"Command: `python benchmarks/bench_which_method.py --task {args.task} --seeds "
         f"{' '.join(map(str, args.seeds))} --steps {args.steps} --bc-steps {args.bc_steps} --report-only` (this "
@@ -454,7 +583,7 @@ def report(args: argparse.Namespace) -> None:
         + markdown_table(["source", "demos", "subsampling", f"DAC env steps to {pct}", "DAC best", "DAC final",
                           "DAC held-out", f"BC gradient steps to {pct}", "BC best", "BC final", "BC held-out",
                           "verdict"], rows)
-        + "\n\n" + which_method_when(grid, pct)
+        + "\n\n" + library + which_method_when(grid, pct)
         + ("\n\nNot run yet (cells, or their runs): " + ", ".join(missing) + "." if missing else "")
         + (f"\n\n![DAC success curves](plots/{plot_path(args.task).name})\n" if curves else "\n"))
     headline = (f"{len(rows)} cells: DAC ahead in {tally['DAC']}, BC in {tally['BC']}, within 5 points in "
@@ -490,6 +619,10 @@ def main() -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--steps", type=int, help="DAC's env steps; default: the task's plan")
     parser.add_argument("--bc-steps", type=int, default=5_000, help="BC's gradient steps")
+    parser.add_argument("--methods", nargs="+", choices=[*METHODS, *LIBRARY], default=list(METHODS),
+                        help="the methods to run (the report covers every run there is)")
+    parser.add_argument("--adversarial-steps", type=int, default=300_000, help="the library methods' env steps")
+    parser.add_argument("--adversarial-eval-every", type=int, default=10_000)
     parser.add_argument("--record", type=int, help="demonstrations recorded per teleoperated source; default: the "
                                                    "task's plan")
     parser.add_argument("--validation-episodes", type=int, default=50)

@@ -40,7 +40,7 @@ batch size is capped at the number of demonstration transitions (4 trajectories 
 give about 200). Evaluation: ``--eval-episodes`` deterministic episodes on reset seeds
 1,000,000 + i, every ``--eval-every`` env steps (BC: gradient steps).
 
-Every run has its own directory ``runs/bench_mujoco/<task>/imitation-<algo>-s<seed>/``:
+Every run has its own directory ``runs/bench_mujoco/<task>/imitation-<algo>-s<seed>/`` (or ``--run-dir``):
 ``result.json`` (the evaluations, rewritten after each one; what ``--combine`` reads) and
 ``checkpoint.pt`` (policy, reward network and optimisers as plain tensors, written every
 ``--checkpoint-every`` env steps and on SIGINT / SIGTERM). Running the same command again
@@ -224,6 +224,8 @@ def main() -> int:
     parser.add_argument("--held-out-episodes", type=int, default=100,
                         help="a complete Kuka run's final test, on reset seeds 3,000,000 + i")
     parser.add_argument("--runs", type=Path, default=RUNS, help="folder of the run directories")
+    parser.add_argument("--run-dir", type=Path, default=None,
+                        help="the run's directory (default: --runs/<task>/imitation-<algo>[-<tag>]-s<seed>)")
     parser.add_argument("--status", action="store_true", help="list the runs under --runs and exit")
     args = parser.parse_args()
     if args.status:
@@ -232,16 +234,19 @@ def main() -> int:
     import torch
 
     torch.set_num_threads(1)
-    path = run_dir(args.runs, args.task, args.algo, args.seed, args.tag)
+    path = args.run_dir or run_dir(args.runs, args.task, args.algo, args.seed, args.tag)
     path.mkdir(parents=True, exist_ok=True)
     demo_file = args.demo_file or args.data / f"{args.task}.npz"
     if not demo_file.exists():
         raise SystemExit(f"run_imitation: no demonstration file {demo_file} "
                          f"(python benchmarks/mujoco_experts.py export --task {args.task})")
     demos = subsampled_transitions(load_arrays(demo_file), args.demos, args.seed, args.subsampling)
+    if not len(demos["obs"]):
+        raise SystemExit(f"run_imitation: no demonstration step is left of {args.demos} trajectories kept every "
+                         f"{args.subsampling}th step")
     result_file = path / "result.json"
     settings = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
-                if k not in ("status", "data", "runs", "steps")}
+                if k not in ("status", "data", "runs", "run_dir", "steps")}
     if result_file.exists():
         result = json.loads(result_file.read_text())
         if result["settings"] != settings:
