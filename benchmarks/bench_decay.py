@@ -18,6 +18,13 @@ the recording (its statistics) is kept in ``benchmarks/results/records/decay/``;
 written from the run directories there are here and from those records for the rest, so it
 can be re-written on a machine that has none of the runs.
 
+Recordings differ: the operator is seeded, its timing in realtime is not, so two machines' (or
+two days') recordings of the same 20 episodes are alike, not identical. Every run is tied to its
+recording (``recording_id``, a hash of the demonstrations; the first recording's runs, made
+before that, are ``MAIN_RECORDING``'s), and the tables describe the recording with the most
+runs; the variants run on another recording as well are compared across recordings in the
+section's last table.
+
 Writes the section ``decay`` of REPORT.md, ``results/decay.json`` and two plots.
 """
 from __future__ import annotations
@@ -175,26 +182,57 @@ def train_all(args: argparse.Namespace, session: Path) -> None:
                  for v in names for s in args.seeds if not finished(folder / f"{v}-s{s}", steps)], args.jobs)
 
 
-RECORDS = RunRecords("decay")
+#: The recording the section's tables describe: the first one, on which every variant ran. Its files are gone;
+#: its records, made before recordings were told apart, carry no identity and are read as this one's.
+MAIN_RECORDING = "recorded-at-1c97496"
+RECORDS = RunRecords("decay", upgrade=lambda settings: {"recording": MAIN_RECORDING, **settings})
 
 
-def run_settings(args: argparse.Namespace, variant: str, seed: int) -> dict[str, Any]:
-    """What defines a run's result: a record made with other settings is not this run."""
+def recording_id(session: Path) -> str | None:
+    """The recording here, named by its content (``sha256-`` and 10 hex digits of the hash of its demonstrations'
+    observations and actions); None when there is none here."""
+    import hashlib
+
+    if not has_recording(session):
+        return None
+    from dac_ros.tasks import load_demonstrations
+
+    digest = hashlib.sha256()
+    for episode in load_demonstrations(TASK, session):
+        digest.update(np.ascontiguousarray(episode.observations, np.float32).tobytes())
+        digest.update(np.ascontiguousarray(episode.actions, np.float32).tobytes())
+    return f"sha256-{digest.hexdigest()[:10]}"
+
+
+def has_recording(session: Path) -> bool:
+    return (session / "done").exists() or any(session.glob("*/metadata.yaml"))
+
+
+def record_name(name: str, recording: str) -> str:
+    """The main recording's records keep their names; another recording's carry its identity."""
+    return name if recording == MAIN_RECORDING else f"{name}-{recording}"
+
+
+def run_settings(args: argparse.Namespace, variant: str, seed: int, recording: str) -> dict[str, Any]:
+    """What defines a run's result: a record made with other settings (or demonstrations) is not this run."""
     return {"task": TASK, "variant": variant, "flags": VARIANTS[variant][0], "seed": seed, "steps": args.steps,
-            "demos": args.demos, "eval_every": args.eval_every, "eval_episodes": args.eval_episodes}
+            "demos": args.demos, "eval_every": args.eval_every, "eval_episodes": args.eval_episodes,
+            "recording": recording}
 
 
-def run_summary(args: argparse.Namespace, variant: str, seed: int, carried: dict[str, Carried]
-                ) -> dict[str, Any] | None:
-    """A run's summary from its directory here (and recorded), or from its record (noted in ``carried``).
-    A run here replaces its record unless the record got further (the run started again elsewhere)."""
-    name, settings = f"{variant}-s{seed}", run_settings(args, variant, seed)
-    here, earlier = summarise(args.work / name), RECORDS.load(name, settings)
+def run_summary(args: argparse.Namespace, variant: str, seed: int, carried: dict[str, Carried],
+                recording: str = MAIN_RECORDING) -> dict[str, Any] | None:
+    """A run's summary on ``recording``: from its directory here (and recorded) when that is the recording
+    here, or from its record (noted in ``carried``). A run here replaces its record unless the record got
+    further (the run started again elsewhere)."""
+    name, settings = f"{variant}-s{seed}", run_settings(args, variant, seed, recording)
+    here = summarise(args.work / name) if recording == args.local_recording else None
+    earlier = RECORDS.load(record_name(name, recording), settings)
     if earlier is not None and (here is None or earlier.summary["last_step"] > here["last_step"]):
         carried[name] = earlier
         return earlier.summary
     if here is not None:
-        RECORDS.save(name, settings, here)
+        RECORDS.save(record_name(name, recording), settings, here)
     return here
 
 
@@ -208,9 +246,10 @@ def diagnoses(args: argparse.Namespace, carried: dict[str, Carried]) -> dict[str
         for seed in args.seeds:
             run = args.work / "diagnose" / f"{v}-s{seed}"
             name = f"diagnose-{v}-s{seed}"
-            settings = {**run_settings(args, v, seed), "steps": args.diagnose_at, "held_out": HELD_OUT}
-            if not finished(run, args.diagnose_at):
-                earlier = RECORDS.load(name, settings)
+            settings = {**run_settings(args, v, seed, args.main_recording), "steps": args.diagnose_at,
+                        "held_out": HELD_OUT}
+            if args.local_recording != args.main_recording or not finished(run, args.diagnose_at):
+                earlier = RECORDS.load(record_name(name, args.main_recording), settings)
                 if earlier is not None:
                     carried[name] = earlier
                     out.setdefault(v, {})[seed] = earlier.summary
@@ -219,19 +258,19 @@ def diagnoses(args: argparse.Namespace, carried: dict[str, Carried]) -> dict[str
             if not kept.exists():
                 kept.write_text(json.dumps(failure_profile(run / "checkpoints" / "latest.pt", HELD_OUT)) + "\n")
             out.setdefault(v, {})[seed] = json.loads(kept.read_text())
-            RECORDS.save(name, settings, out[v][seed])
+            RECORDS.save(record_name(name, args.main_recording), settings, out[v][seed])
     return out
 
 
-def recording_facts(args: argparse.Namespace, session: Path) -> tuple[dict[str, Any], Carried | None]:
-    """The recording's note and action profile: from the recording here (and recorded), or from its record
-    (returned with it)."""
-    settings = {"task": TASK, "demos": args.demos, "operator": "novice"}
-    if not (session / "done").exists() and not any(session.glob("*/metadata.yaml")):
-        earlier = RECORDS.load("recording", settings)
+def recording_facts(args: argparse.Namespace, session: Path, recording: str) -> tuple[dict[str, Any], Carried | None]:
+    """``recording``'s note and action profile: from the recording here (and recorded) when it is that one, or
+    from its record (returned with it)."""
+    settings = {"task": TASK, "demos": args.demos, "operator": "novice", "recording": recording}
+    if recording != args.local_recording:
+        earlier = RECORDS.load(record_name("recording", recording), settings)
         if earlier is None:
-            raise SystemExit(f"bench_decay: no recording in {session} and none recorded; run it without "
-                             "--report-only to record one")
+            raise SystemExit(f"bench_decay: recording {recording} is not in {session} and has no record; run it "
+                             "without --report-only to record one")
         return earlier.summary, earlier
     from dac_ros.core.absorbing import IDLE_ACTION
     from dac_ros.tasks import load_demonstrations, make_env
@@ -246,7 +285,7 @@ def recording_facts(args: argparse.Namespace, session: Path) -> tuple[dict[str, 
             f"idle (zero action, dropped from the expert buffer) and {hesitant} more with no action component "
             f"above {HESITATION} (hesitations: the operator's small corrections and the slow ends of its moves).")
     facts = {"note": note, "profile": action_profile(demos, make_env(TASK).unwrapped.layout)}
-    RECORDS.save("recording", settings, facts)
+    RECORDS.save(record_name("recording", recording), settings, facts)
     return facts, None
 
 
@@ -430,6 +469,36 @@ def speed_note(runs: dict[str, dict[int, dict[str, Any]]]) -> str:
                         f"No variant has every seed at 90 % by {SPEED_GOAL} env steps.") + spread + "\n")
 
 
+def other_recordings_note(by_recording: dict[str, dict[str, dict[int, dict[str, Any]]]], notes: dict[str, str],
+                          main: str) -> str:
+    """The variants run on another recording than the tables': per variant, its seeds' env steps to 90 % on
+    each recording it ran on (the tables' first)."""
+    others = [rec for rec in by_recording if rec != main and any(by_recording[rec].values())]
+    if not others:
+        return ""
+    rows = []
+    for variant in VARIANTS:
+        ran = [rec for rec in (main, *others) if by_recording[rec].get(variant)]
+        if len(ran) < 2:
+            continue
+        for rec in ran:
+            by_seed = by_recording[rec][variant]
+            reached = [by_seed[s]["reach_90"] for s in sorted(by_seed)]
+            by_goal = sum(x is not None and x <= SPEED_GOAL + EPISODE_SLACK for x in reached)
+            rows.append([variant, rec + (" (the tables')" if rec == main else ""), ", ".join(map(str, sorted(by_seed))),
+                         ", ".join("never" if x is None else str(x) for x in reached),
+                         f"{np.median([np.inf if x is None else x for x in reached]):.0f}",
+                         f"{by_goal} of {len(reached)}", f"{sum(holds(by_seed[s]) for s in by_seed)} of {len(by_seed)}"])
+    described = " ".join(f"Recording {rec}: {notes[rec][len('Demonstrations: '):]}" if notes[rec].startswith(
+        "Demonstrations: ") else f"Recording {rec}: {notes[rec]}" for rec in others)
+    return ("\n\n### The same variants on another recording\n\nThe synthetic operator is seeded, its timing in "
+            "realtime is not: each recording of its 20 episodes differs a little from the last. The variants run "
+            "on more than one recording, every seed on each (runs on a recording other than the tables' appear "
+            f"here only). {described}\n\n"
+            + markdown_table(["variant", "recording", "seeds", "env steps to 90 %", "median", f"by {SPEED_GOAL}",
+                              "holds"], rows) + "\n")
+
+
 def cloned_start_note(runs: dict[str, dict[int, dict[str, Any]]]) -> str:
     """What cloning the actor first did, in words, from the runs of the two cloned-start variants."""
     base, cloned = f"absorbing-weight-4-idle-{HESITATION}", f"absorbing-weight-4-idle-{HESITATION}-bc-{BC_START}"
@@ -492,7 +561,7 @@ def slow_approach_note(args: argparse.Namespace, profile: list[list[str]],
 
 def report(args: argparse.Namespace, runs: dict[str, dict[int, dict[str, Any]]], demo_note: str,
            profile: list[list[str]], failures: dict[str, dict[int, dict[str, Any]]],
-           carried: dict[str, Carried]) -> None:
+           carried: dict[str, Carried], other_recordings: str = "") -> None:
     from dac_ros.plotting import plot_seed_curves
 
     table, curves, absorbing, headline = [], {}, {}, []
@@ -543,7 +612,7 @@ def report(args: argparse.Namespace, runs: dict[str, dict[int, dict[str, Any]]],
         "discriminator that finishing up to w times as often as the operator is still expert-like; the "
         "absorbing reward stays positive and the policy keeps finishing at full speed."
         + f"\n\n![success curves](plots/{PLOT.name})\n\n![absorbing reward](plots/{PLOT_ABSORBING.name})\n"
-        + slow_approach_note(args, profile, failures) + cloned_start_note(runs) + speed_note(runs))
+        + slow_approach_note(args, profile, failures) + cloned_start_note(runs) + speed_note(runs) + other_recordings)
     write_section("decay", "Late decay from teleoperated demonstrations", body,
                   {"runs": {v: {str(s): r for s, r in by.items()} for v, by in runs.items()},
                    "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}},
@@ -576,15 +645,28 @@ def main() -> int:
         session = record(args.work, args.demos)
         train_all(args, session)
     carried: dict[str, Carried] = {}
-    facts, facts_carried = recording_facts(args, session)
-    if facts_carried is not None:   # the recording is not here: its statistics come from its record
-        facts["note"] += (f" (The recording's statistics are carried from its record, revision "
-                          f"{facts_carried.revision}, {facts_carried.measured}.)")
-    # The section covers every run there is, here or recorded, whichever variants and seeds this command trained.
+    args.local_recording = recording_id(session)
+    # The section covers every run there is, here or recorded, whichever variants and seeds this command trained,
+    # on every recording; its tables describe the recording with the most runs.
     args.seeds = sorted(set(args.seeds) | run_seeds(args.work) | recorded_seeds())
-    runs = {v: {s: r for s in args.seeds if (r := run_summary(args, v, s, carried)) is not None}
-            for v in VARIANTS}
-    report(args, runs, facts["note"], facts["profile"], diagnoses(args, carried), carried)
+    recordings = sorted({row["settings"]["recording"] for row in RECORDS.rows().values() if "variant" in row["settings"]}
+                        | ({args.local_recording} - {None}))
+    by_recording = {rec: {v: {s: r for s in args.seeds if (r := run_summary(args, v, s, carried, rec)) is not None}
+                          for v in VARIANTS} for rec in recordings}
+    by_recording = {rec: runs for rec, runs in by_recording.items() if any(runs.values())}
+    if not by_recording:
+        raise SystemExit("bench_decay: no runs here and none recorded; run it without --report-only")
+    main_recording = max(by_recording, key=lambda rec: (sum(map(len, by_recording[rec].values())), rec == MAIN_RECORDING))
+    facts = {}
+    for rec in by_recording:
+        facts[rec], facts_carried = recording_facts(args, session, rec)
+        if facts_carried is not None:   # the recording is not here: its statistics come from its record
+            facts[rec]["note"] += (f" (The recording's statistics are carried from its record, revision "
+                                   f"{facts_carried.revision}, {facts_carried.measured}.)")
+    args.main_recording = main_recording
+    report(args, by_recording[main_recording], facts[main_recording]["note"], facts[main_recording]["profile"],
+           diagnoses(args, carried), carried,
+           other_recordings_note(by_recording, {rec: f["note"] for rec, f in facts.items()}, main_recording))
     return 0
 
 
