@@ -491,7 +491,7 @@ def other_recordings_note(by_recording: dict[str, dict[str, dict[int, dict[str, 
                          f"{by_goal} of {len(reached)}", f"{sum(holds(by_seed[s]) for s in by_seed)} of {len(by_seed)}"])
     described = " ".join(f"Recording {rec}: {notes[rec][len('Demonstrations: '):]}" if notes[rec].startswith(
         "Demonstrations: ") else f"Recording {rec}: {notes[rec]}" for rec in others)
-    return ("\n\n### The same variants on another recording\n\nThe synthetic operator is seeded, its timing in "
+    return ("\n### The same variants on another recording\n\nThe synthetic operator is seeded, its timing in "
             "realtime is not: each recording of its 20 episodes differs a little from the last. The variants run "
             "on more than one recording, every seed on each (runs on a recording other than the tables' appear "
             f"here only). {described}\n\n"
