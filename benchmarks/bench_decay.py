@@ -476,19 +476,22 @@ def other_recordings_note(by_recording: dict[str, dict[str, dict[int, dict[str, 
     others = [rec for rec in by_recording if rec != main and any(by_recording[rec].values())]
     if not others:
         return ""
-    rows = []
+    rows, counts = [], []
     for variant in VARIANTS:
         ran = [rec for rec in (main, *others) if by_recording[rec].get(variant)]
         if len(ran) < 2:
             continue
+        tally = []
         for rec in ran:
             by_seed = by_recording[rec][variant]
             reached = [by_seed[s]["reach_90"] for s in sorted(by_seed)]
             by_goal = sum(x is not None and x <= SPEED_GOAL + EPISODE_SLACK for x in reached)
+            tally.append(f"{by_goal} of {len(reached)} on {rec}")
             rows.append([variant, rec + (" (the tables')" if rec == main else ""), ", ".join(map(str, sorted(by_seed))),
                          ", ".join("never" if x is None else str(x) for x in reached),
                          f"{np.median([np.inf if x is None else x for x in reached]):.0f}",
                          f"{by_goal} of {len(reached)}", f"{sum(holds(by_seed[s]) for s in by_seed)} of {len(by_seed)}"])
+        counts.append(f"{variant}: {', '.join(tally)}")
     described = " ".join(f"Recording {rec}: {notes[rec][len('Demonstrations: '):]}" if notes[rec].startswith(
         "Demonstrations: ") else f"Recording {rec}: {notes[rec]}" for rec in others)
     return ("\n### The same variants on another recording\n\nThe synthetic operator is seeded, its timing in "
@@ -496,7 +499,8 @@ def other_recordings_note(by_recording: dict[str, dict[str, dict[int, dict[str, 
             "on more than one recording, every seed on each (runs on a recording other than the tables' appear "
             f"here only). {described}\n\n"
             + markdown_table(["variant", "recording", "seeds", "env steps to 90 %", "median", f"by {SPEED_GOAL}",
-                              "holds"], rows) + "\n")
+                              "holds"], rows)
+            + f"\n\nSeeds at 90 % by {SPEED_GOAL}, per recording: " + "; ".join(counts) + ".\n")
 
 
 def cloned_start_note(runs: dict[str, dict[int, dict[str, Any]]]) -> str:

@@ -25,6 +25,7 @@ def test_a_variant_on_two_recordings_is_compared_seed_by_seed():
     assert rows == [f"| {PRESET} | main (the tables') | 0, 1 | 4507, 3500 | 4004 | 1 of 2 | 2 of 2 |",
                     f"| {PRESET} | sha256-abc | 0, 1, 2 | 3503, never, 4000 | 4000 | 2 of 3 | 2 of 3 |"]
     assert "Recording sha256-abc: 581 steps." in text
+    assert f"by 4000, per recording: {PRESET}: 1 of 2 on main, 2 of 3 on sha256-abc." in text
     assert f"| {OTHER} |" not in text   # on one recording only: the tables have it
 
 
