@@ -350,9 +350,10 @@ def merge_records(found: dict[str, dict[str, list[dict[str, Any]]]], section: st
                 continue
         found.setdefault(task, {}).setdefault(method, []).append(row["summary"])
         carried[name] = Carried.of(row)
-    for methods in found.values():
+    for task, methods in found.items():   # the same order whichever runs this machine has
         for rs in methods.values():
             rs.sort(key=lambda r: r["seed"])
+        found[task] = dict(sorted(methods.items()))
     return carried
 
 
