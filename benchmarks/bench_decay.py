@@ -30,6 +30,7 @@ Writes the section ``decay`` of REPORT.md, ``results/decay.json`` and two plots.
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import random
 import sys
@@ -195,10 +196,8 @@ def recording_id(session: Path) -> str | None:
 
     if not has_recording(session):
         return None
-    from dac_ros.tasks import load_demonstrations
-
     digest = hashlib.sha256()
-    for episode in load_demonstrations(TASK, session):
+    for episode in local_demonstrations(session):
         digest.update(np.ascontiguousarray(episode.observations, np.float32).tobytes())
         digest.update(np.ascontiguousarray(episode.actions, np.float32).tobytes())
     return f"sha256-{digest.hexdigest()[:10]}"
@@ -206,6 +205,13 @@ def recording_id(session: Path) -> str | None:
 
 def has_recording(session: Path) -> bool:
     return (session / "done").exists() or any(session.glob("*/metadata.yaml"))
+
+
+@functools.lru_cache(maxsize=None)   # read once for its identity and its statistics
+def local_demonstrations(session: Path) -> list:
+    from dac_ros.tasks import load_demonstrations
+
+    return load_demonstrations(TASK, session)
 
 
 def record_name(name: str, recording: str) -> str:
@@ -221,7 +227,7 @@ def run_settings(args: argparse.Namespace, variant: str, seed: int, recording: s
 
 
 def run_summary(args: argparse.Namespace, variant: str, seed: int, carried: dict[str, Carried],
-                recording: str = MAIN_RECORDING) -> dict[str, Any] | None:
+                recording: str) -> dict[str, Any] | None:
     """A run's summary on ``recording``: from its directory here (and recorded) when that is the recording
     here, or from its record (noted in ``carried``). A run here replaces its record unless the record got
     further (the run started again elsewhere)."""
@@ -273,9 +279,9 @@ def recording_facts(args: argparse.Namespace, session: Path, recording: str) -> 
                              "without --report-only to record one")
         return earlier.summary, earlier
     from dac_ros.core.absorbing import IDLE_ACTION
-    from dac_ros.tasks import load_demonstrations, make_env
+    from dac_ros.tasks import make_env
 
-    demos = load_demonstrations(TASK, session)
+    demos = local_demonstrations(session)
     lengths = [len(d) for d in demos]
     largest = [np.abs(d.actions).max(axis=1) for d in demos]
     idle = sum(int((a <= IDLE_ACTION).sum()) for a in largest)
@@ -492,8 +498,7 @@ def other_recordings_note(by_recording: dict[str, dict[str, dict[int, dict[str, 
                          f"{np.median([np.inf if x is None else x for x in reached]):.0f}",
                          f"{by_goal} of {len(reached)}", f"{sum(holds(by_seed[s]) for s in by_seed)} of {len(by_seed)}"])
         counts.append(f"{variant}: {', '.join(tally)}")
-    described = " ".join(f"Recording {rec}: {notes[rec][len('Demonstrations: '):]}" if notes[rec].startswith(
-        "Demonstrations: ") else f"Recording {rec}: {notes[rec]}" for rec in others)
+    described = " ".join(f"Recording {rec}: {notes[rec].removeprefix('Demonstrations: ')}" for rec in others)
     return ("\n### The same variants on another recording\n\nThe synthetic operator is seeded, its timing in "
             "realtime is not: each recording of its 20 episodes differs a little from the last. The variants run "
             "on more than one recording, every seed on each (runs on a recording other than the tables' appear "

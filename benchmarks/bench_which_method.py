@@ -255,14 +255,15 @@ def library_demos(args: argparse.Namespace, source: str, count: int, seed: int) 
 
 
 def library_command(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> list[str]:
-    """``run_imitation.py`` for a library method's run, on its cell's demonstration file."""
+    """``run_imitation.py`` for a library method's run, on its cell's demonstration file (through ``train``: a
+    cell whose subsampling leaves no step is recorded as such, as the project's runs are)."""
     import bench_peers
 
     source, count, sub, method, seed = run
     path = run_dir(args, *run)
     algo, tag = LIBRARY[method]
     demos = library_demos(args, source, count, seed)
-    return [str(bench_peers.IMITATION_PYTHON), str(HERE / "imitation" / "run_imitation.py"), "--task", args.task,
+    return [sys.executable, str(Path(__file__).resolve()), "--train", str(path), "--", str(bench_peers.IMITATION_PYTHON), str(HERE / "imitation" / "run_imitation.py"), "--task", args.task,
             "--algo", algo, "--seed", str(seed), "--steps", str(args.adversarial_steps), "--demos", str(count),
             "--subsampling", str(sub), "--eval-every", str(args.adversarial_eval_every), "--eval-episodes", "50",
             "--checkpoint-every", str(args.adversarial_eval_every), "--demo-file", str(demos), "--tag", tag,
@@ -286,21 +287,31 @@ def command(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> li
             str(args.validation_episodes), str(args.held_out_episodes), "--", *train]
 
 
-def train_then_deploy(task: str, path: Path, train: list[str], validation: int, held_out: int) -> int:
-    """Run a training command; choose the checkpoint to deploy on validation layouts; test it on held-out ones.
-    A run refused because its demonstrations leave nothing to learn from is recorded as such."""
-    revision, refused = git_revision(), []   # the code the run trains with
-    with subprocess.Popen(train, stderr=subprocess.PIPE, text=True) as trained:   # its lines reach the log as they come
+def train(path: Path, command: list[str]) -> int | None:
+    """Run a training command (``dac_train`` or the library's runner), its error lines passed on as they come.
+    A run refused because its demonstrations leave nothing to learn from is recorded as such (``deployed.json``,
+    all the run leaves). Returns the exit status of a run that failed or was refused, None once it trained."""
+    refused = []
+    with subprocess.Popen(command, stderr=subprocess.PIPE, text=True) as trained:   # its lines reach the log as they come
         for line in trained.stderr:
             sys.stderr.write(line)
             sys.stderr.flush()
             if NOTHING_LEFT in line:
                 refused.append(line.strip())
-    if trained.returncode != 0:
-        if refused:   # dac_train made no run directory: this file is all the run leaves
-            path.mkdir(parents=True, exist_ok=True)
-            (path / "deployed.json").write_text(json.dumps({"nothing_to_learn": refused[-1]}, indent=1) + "\n")
-        return 0 if refused else 1
+    if trained.returncode == 0:
+        return None
+    if refused:
+        path.mkdir(parents=True, exist_ok=True)
+        (path / "deployed.json").write_text(json.dumps({"nothing_to_learn": refused[-1]}, indent=1) + "\n")
+    return 0 if refused else 1
+
+
+def train_then_deploy(task: str, path: Path, command: list[str], validation: int, held_out: int) -> int:
+    """Run a training command; choose the checkpoint to deploy on validation layouts; test it on held-out ones.
+    A run refused because its demonstrations leave nothing to learn from is recorded as such."""
+    revision = git_revision()   # the code the run trains with
+    if (status := train(path, command)) is not None:
+        return status
     from dac_ros.run_dir import Run
     from dac_ros.selection import choose_checkpoint, score
     from dac_ros.tasks import HELD_OUT_SEED, make_env
@@ -314,25 +325,6 @@ def train_then_deploy(task: str, path: Path, train: list[str], validation: int, 
     return 0
 
 
-def library_steps_left(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> int:
-    """How many demonstration transitions a library run learns from (its own subsampling of the cell's file);
-    none left: the run is recorded as having nothing to learn, as the project's runs are."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("run_imitation", HERE / "imitation" / "run_imitation.py")
-    runner = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(runner)   # numpy only at import
-    source, count, sub, _, seed = run
-    left = len(runner.subsampled_transitions(runner.load_arrays(library_demos(args, source, count, seed)), count,
-                                             seed, sub)["obs"])
-    if not left:
-        path = run_dir(args, *run)
-        path.mkdir(parents=True, exist_ok=True)
-        (path / "deployed.json").write_text(json.dumps({"nothing_to_learn": f"{NOTHING_LEFT} ({count} episodes, "
-                                                        f"every {sub}th step)"}, indent=1) + "\n")
-    return left
-
-
 def train_all(args: argparse.Namespace) -> None:
     runs = [run for run in planned(args) if not complete(args, run) and recorded(args, run) is None]
     if any(run[3] in LIBRARY for run in runs):
@@ -341,7 +333,6 @@ def train_all(args: argparse.Namespace) -> None:
         if not bench_peers.IMITATION_PYTHON.exists():
             raise SystemExit("bench_which_method: the library's methods need .venv-imitation "
                              "(bash benchmarks/imitation/setup.sh)")
-        runs = [run for run in runs if run[3] not in LIBRARY or library_steps_left(args, run)]
     run_all([(str(run_dir(args, *run).relative_to(args.work)), command(args, run),
               run_dir(args, *run).with_suffix(".log")) for run in runs], args.jobs)
 
@@ -607,6 +598,8 @@ def status(args: argparse.Namespace) -> None:
 
 
 def main() -> int:
+    if sys.argv[1:2] == ["--train"]:   # a library run's process: train (its final policy is tested by the runner)
+        return train(Path(sys.argv[sys.argv.index("--train") + 1]), sys.argv[sys.argv.index("--") + 1:]) or 0
     if "--deploy" in sys.argv:   # one run's process: train, then choose and test the deployed checkpoint
         i = sys.argv.index("--deploy")
         return train_then_deploy(sys.argv[i + 1], Path(sys.argv[i + 2]), sys.argv[sys.argv.index("--") + 1:],
