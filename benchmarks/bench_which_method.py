@@ -26,8 +26,9 @@ Each task has its plan (``PLANS``): Kuka-Reach every source, 1, 4 and 20 demonst
 2. Runs, one process each, ``--jobs`` at a time, resumable (the same command continues an
    interrupted one): ``dac_train`` for every source x count x subsampling x seed, DAC for
    ``--steps`` env steps and BC for ``--bc-steps`` gradient steps (with ``--methods imitation-airl
-   imitation-gail``: the imitation library's adversarial methods instead, ``--adversarial-steps``
-   env steps each in ``.venv-imitation``, on the same episodes written to a demonstration file,
+   imitation-gail imitation-bc``: the imitation library's methods instead, in ``.venv-imitation``,
+   GAIL and AIRL for ``--adversarial-steps`` env steps, BC for ``--bc-steps`` gradient steps, on
+   the steps of the same episodes the project's learners keep, written to a demonstration file,
    their final policy tested; ``bash benchmarks/imitation/setup.sh`` makes it), evaluated on 50 layouts as
    ``dac_train`` does (Kuka-Reach: every 1000 env steps, every 250 before 5000; Kuka-PushNext:
    every 10,000). DAC learns from teleoperated
@@ -94,10 +95,26 @@ PLANS = {
 }
 #: The project's methods, the table's two column groups and its verdict.
 METHODS = ("dac", "bc")
-#: The imitation library's adversarial methods (``benchmarks/imitation/run_imitation.py`` in ``.venv-imitation``):
-#: name -> (its algorithm, the settings ``bench_peers`` chose for it on its tuning seed, a file of
-#: ``bench_peers.SETTINGS``). They run only when ``--methods`` names them (300k env steps each).
-LIBRARY = {"imitation-airl": ("airl", "kuka"), "imitation-gail": ("gail", "seals-hopper")}
+
+
+class Library(NamedTuple):
+    """One of the imitation library's methods (``benchmarks/imitation/run_imitation.py`` in ``.venv-imitation``)."""
+
+    algo: str
+    #: Its settings, a file of ``bench_peers.SETTINGS``: for GAIL and AIRL the ones ``bench_peers`` chose on its
+    #: tuning seed; for BC the library's own tuned ones (it ships none for these tasks).
+    settings: str
+    #: Timed in gradient steps (BC: ``--bc-steps``, evaluated as often as the project's BC), not env steps
+    #: (``--adversarial-steps``, evaluated every ``--adversarial-eval-every``).
+    gradient_steps: bool = False
+
+
+#: The imitation library's methods; they run only when ``--methods`` names them.
+LIBRARY = {"imitation-airl": Library("airl", "kuka"), "imitation-gail": Library("gail", "seals-hopper"),
+           "imitation-bc": Library("bc", "seals-hopper", gradient_steps=True)}
+#: How often the project's BC is evaluated on Kuka-Reach (``dac_train``: every 250 gradient steps up to 5000),
+#: the library's BC with it.
+BC_EVAL_EVERY = 250
 #: Subsampling strides of every plan: every step, and the paper's MuJoCo setting.
 SUBSAMPLING = (1, 20)
 #: What ``dac_train`` says when subsampling leaves no demonstration step (``expert_transitions``).
@@ -196,7 +213,8 @@ def run_settings(args: argparse.Namespace, run: tuple[str, int, int, str, int]) 
                 "validation_episodes": args.validation_episodes, "held_out_episodes": args.held_out_episodes}
     if method in LIBRARY:   # no checkpoint is chosen: its final policy is tested
         settings.pop("validation_episodes")
-        settings.update(settings_tag=LIBRARY[method][1], eval_every=args.adversarial_eval_every)
+        settings.update(settings_tag=LIBRARY[method].settings, eval_every=library_eval_every(args, method),
+                        demonstration_steps=LIBRARY_STEPS)
     return settings
 
 
@@ -210,7 +228,14 @@ def recorded(args: argparse.Namespace, run: tuple[str, int, int, str, int]):
 
 
 def budget(args: argparse.Namespace, method: str) -> int:
-    return args.bc_steps if method == "bc" else args.adversarial_steps if method in LIBRARY else args.steps
+    """A run's env steps (BC's: gradient steps)."""
+    if method == "bc" or (method in LIBRARY and LIBRARY[method].gradient_steps):
+        return args.bc_steps
+    return args.adversarial_steps if method in LIBRARY else args.steps
+
+
+def library_eval_every(args: argparse.Namespace, method: str) -> int:
+    return BC_EVAL_EVERY if LIBRARY[method].gradient_steps else args.adversarial_eval_every
 
 
 def deployed(path: Path) -> dict[str, Any] | None:
@@ -239,18 +264,35 @@ def complete(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> b
     return progress(args, run)[2]
 
 
+#: What the library's runs get of the cell's episodes: the steps every learner of the project keeps by default.
+LIBRARY_STEPS = "zero-action steps dropped"
+
+
+def kept_steps(episode):
+    """The steps of ``episode`` the project's learners keep from a demonstration by default: every step but the
+    ordinary idle ones (a zero action: the operator's pauses; ``dac_ros.core.absorbing.drop_idle``), the step into
+    a terminal state always. Each kept ``(s, a, s')`` is a valid transition on its own."""
+    from dac_ros.core.absorbing import drop_idle, wrap_episode
+    from dac_ros.core.episodes import Episode
+
+    kept = drop_idle(wrap_episode(episode, absorbing=False))
+    return Episode(kept.observations[:, :-1], kept.actions, kept.next_observations[:, :-1], episode.terminated,
+                   episode.truncated, metadata=episode.metadata)
+
+
 def library_demos(args: argparse.Namespace, source: str, count: int, seed: int) -> Path:
     """The cell's demonstrations as a demonstration file the library's runs read, written once: the episodes
-    ``dac_train --demo-source ... --demos count --seed seed`` loads (scripted: a set per seed)."""
-    out = demos_dir(args.work, args.task, source) / f"{count}{f'-s{seed}' if source == 'scripted' else ''}.npz"
+    ``dac_train --demo-source ... --demos count --seed seed`` loads (scripted: a set per seed), each with the
+    steps the project's learners keep of it (:func:`kept_steps`), so that both learn from the same steps."""
+    out = demos_dir(args.work, args.task, source) / f"{count}{f'-s{seed}' if source == 'scripted' else ''}-kept.npz"
     if not out.exists():
         from dac_ros.demo_files import write_npz_demonstrations
         from dac_ros.tasks import load_demonstrations
 
         out.parent.mkdir(parents=True, exist_ok=True)
         noise = 0.1 if source == "scripted" else None
-        write_npz_demonstrations(out, load_demonstrations(args.task, demo_source(args.work, args.task, source),
-                                                          count, noise, seed))
+        episodes = load_demonstrations(args.task, demo_source(args.work, args.task, source), count, noise, seed)
+        write_npz_demonstrations(out, [kept_steps(e) for e in episodes])
     return out
 
 
@@ -261,14 +303,15 @@ def library_command(args: argparse.Namespace, run: tuple[str, int, int, str, int
 
     source, count, sub, method, seed = run
     path = run_dir(args, *run)
-    algo, tag = LIBRARY[method]
+    library, every = LIBRARY[method], library_eval_every(args, method)
     demos = library_demos(args, source, count, seed)
-    return [sys.executable, str(Path(__file__).resolve()), "--train", str(path), "--", str(bench_peers.IMITATION_PYTHON), str(HERE / "imitation" / "run_imitation.py"), "--task", args.task,
-            "--algo", algo, "--seed", str(seed), "--steps", str(args.adversarial_steps), "--demos", str(count),
-            "--subsampling", str(sub), "--eval-every", str(args.adversarial_eval_every), "--eval-episodes", "50",
-            "--checkpoint-every", str(args.adversarial_eval_every), "--demo-file", str(demos), "--tag", tag,
+    return [sys.executable, str(Path(__file__).resolve()), "--train", str(path), "--",
+            str(bench_peers.IMITATION_PYTHON), str(HERE / "imitation" / "run_imitation.py"), "--task", args.task,
+            "--algo", library.algo, "--seed", str(seed), "--steps", str(budget(args, method)), "--demos", str(count),
+            "--subsampling", str(sub), "--eval-every", str(every), "--eval-episodes", "50",
+            "--checkpoint-every", str(every), "--demo-file", str(demos), "--tag", library.settings,
             "--held-out-episodes", str(args.held_out_episodes), "--run-dir", str(path),
-            "--settings", str(bench_peers.SETTINGS[tag](algo))]
+            "--settings", str(bench_peers.SETTINGS[library.settings](library.algo))]
 
 
 def command(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> list[str]:
@@ -478,18 +521,24 @@ def library_table(args: argparse.Namespace, results: dict[str, dict[str, list]],
                          method, ", ".join(str(r["seed"]) for r in runs),
                          *(", ".join("none left" if "nothing_to_learn" in r else fmt(r[k]) for r in runs)
                            for k in ("reach_90", "best", "final", "held_out")),
-                         ", ".join(fmt(r["held_out"]) for r in dac) or "-", against_dac(runs, dac)])
+                         ", ".join(fmt(r["held_out"]) for r in dac) or "-",
+                         "-" if LIBRARY[method].gradient_steps else against_dac(runs, dac)])
     if not rows:
         return ""
-    settings = "; ".join(f"{m}: {algo} with the `{tag}` settings" for m, (algo, tag) in LIBRARY.items())
-    return ("The imitation library's adversarial methods (1.0.1, PPO generators, `allow_variable_horizon=True`, in "
-            "`.venv-imitation`; " + settings + ", the settings the peers section chose on its tuning seed) on "
-            "the same demonstration files, on the cells they have run on (`--methods " + " ".join(LIBRARY) +
-            f"`): {args.adversarial_steps} env steps, evaluated every {args.adversarial_eval_every} env steps on "
-            "the same 50 layouts (so their first evaluation at the threshold lies up to that many env steps after "
-            "the crossing), their final policy tested on the held-out layouts (no checkpoint is chosen). "
-            "*against DAC*: their median env steps to " + pct + " over DAC's in the same cell.\n\n"
-            + markdown_table(["source", "demos", "subsampling", "method", "seeds", f"env steps to {pct}", "best",
+    settings = "; ".join(f"{m}: {lib.algo} with the `{lib.settings}` settings" for m, lib in LIBRARY.items())
+    return ("The imitation library's methods (1.0.1; GAIL and AIRL with PPO generators and "
+            "`allow_variable_horizon=True`; in `.venv-imitation`; " + settings + ": for GAIL and AIRL the settings "
+            "the peers section chose on its tuning seed, for BC the library's own tuned ones for its Hopper task) on "
+            "the cells they have run on (`--methods " + " ".join(LIBRARY) + "`), from the same steps of the same "
+            "episodes as the project's learners (written to a demonstration file without the zero-action steps the "
+            f"project drops by default): GAIL and AIRL {args.adversarial_steps} env steps, evaluated every "
+            f"{args.adversarial_eval_every} env steps on the same 50 layouts (so their first evaluation at the "
+            "threshold lies up to that many env steps after the crossing); BC "
+            f"{args.bc_steps} gradient steps, evaluated every {BC_EVAL_EVERY} as the project's BC is; their final "
+            "policy tested on the held-out layouts (no checkpoint is chosen). *steps to " + pct + "*: env steps, "
+            "BC's gradient steps. *against DAC*: their median env steps to " + pct + " over DAC's in the same "
+            "cell.\n\n"
+            + markdown_table(["source", "demos", "subsampling", "method", "seeds", f"steps to {pct}", "best",
                               "final", "held-out (final policy)", "DAC held-out", "against DAC"], rows) + "\n\n")
 
 
