@@ -515,13 +515,14 @@ def library_table(args: argparse.Namespace, results: dict[str, dict[str, list]],
             if not runs:
                 continue
             results.setdefault(key, {})[method] = runs
-            dac = results.get(key, {}).get("dac", [])
+            dac, bc = results.get(key, {}).get("dac", []), results.get(key, {}).get("bc", [])
             have = usable.get(source)
             rows.append([source, str(count) if have is None or have >= count else f"{have} ({count} asked)", str(sub),
                          method, ", ".join(str(r["seed"]) for r in runs),
                          *(", ".join("none left" if "nothing_to_learn" in r else fmt(r[k]) for r in runs)
                            for k in ("reach_90", "best", "final", "held_out")),
-                         ", ".join(fmt(r["held_out"]) for r in dac) or "-",
+                         *(", ".join("none left" if "nothing_to_learn" in r else fmt(r["held_out"]) for r in ours)
+                           or "-" for ours in (dac, bc)),
                          "-" if LIBRARY[method].gradient_steps else against_dac(runs, dac)])
     if not rows:
         return ""
@@ -536,10 +537,10 @@ def library_table(args: argparse.Namespace, results: dict[str, dict[str, list]],
             "threshold lies up to that many env steps after the crossing); BC "
             f"{args.bc_steps} gradient steps, evaluated every {BC_EVAL_EVERY} as the project's BC is; their final "
             "policy tested on the held-out layouts (no checkpoint is chosen). *steps to " + pct + "*: env steps, "
-            "BC's gradient steps. *against DAC*: their median env steps to " + pct + " over DAC's in the same "
-            "cell.\n\n"
+            "BC's gradient steps. *DAC held-out*, *BC held-out*: the project's deployed checkpoints in the same cell "
+            "(the table above). *against DAC*: their median env steps to " + pct + " over DAC's in the same cell.\n\n"
             + markdown_table(["source", "demos", "subsampling", "method", "seeds", f"steps to {pct}", "best",
-                              "final", "held-out (final policy)", "DAC held-out", "against DAC"], rows) + "\n\n")
+                              "final", "held-out (final policy)", "DAC held-out", "BC held-out", "against DAC"], rows) + "\n\n")
 
 
 def report(args: argparse.Namespace) -> None:
