@@ -532,7 +532,7 @@ def library_table(args: argparse.Namespace, results: dict[str, dict[str, list]],
             "the peers section chose on its tuning seed, for BC the library's own tuned ones for its Hopper task) on "
             "the cells they have run on (`--methods " + " ".join(LIBRARY) + "`), from the same episodes, written to a "
             "demonstration file without the zero-action steps every learner of the project drops by default (DAC's "
-            "teleop preset drops more: the steps with no action component above 0.05): GAIL and AIRL {args.adversarial_steps} env steps, evaluated every "
+            f"teleop preset drops more: the steps with no action component above 0.05): GAIL and AIRL {args.adversarial_steps} env steps, evaluated every "
             f"{args.adversarial_eval_every} env steps on the same 50 layouts (so their first evaluation at the "
             "threshold lies up to that many env steps after the crossing); BC "
             f"{args.bc_steps} gradient steps, evaluated every {BC_EVAL_EVERY} as the project's BC is; their final "
