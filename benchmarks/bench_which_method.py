@@ -503,10 +503,20 @@ def against_dac(runs: list[dict[str, Any]], dac: list[dict[str, Any]]) -> str:
     return f"{theirs / ours:.1f}x"
 
 
+def seed_figures(runs: list[dict[str, Any]], key: str) -> str:
+    """A table cell: one figure per seed (``never`` for a threshold not reached); ``none left`` where subsampling
+    left no demonstration step to learn from; ``-`` without runs."""
+    def figure(r: dict[str, Any]) -> str:
+        x = r[key]
+        return "none left" if "nothing_to_learn" in r else "never" if x is None else (
+            f"{x:.2f}" if isinstance(x, float) else str(x))
+
+    return ", ".join(figure(r) for r in runs) or "-"
+
+
 def library_table(args: argparse.Namespace, results: dict[str, dict[str, list]], carried: dict,
                   usable: dict[str, int | None], pct: str) -> str:
-    """The library's adversarial methods on the cells they ran on, beside DAC's figures of the same cell."""
-    fmt = lambda x: "never" if x is None else (f"{x:.2f}" if isinstance(x, float) else str(x))  # noqa: E731
+    """The library's methods on the cells they ran on, beside the project's figures of the same cell."""
     rows = []
     for source, count, sub in cells(args):
         key = f"{source}-{count}-sub{sub}"
@@ -519,10 +529,8 @@ def library_table(args: argparse.Namespace, results: dict[str, dict[str, list]],
             have = usable.get(source)
             rows.append([source, str(count) if have is None or have >= count else f"{have} ({count} asked)", str(sub),
                          method, ", ".join(str(r["seed"]) for r in runs),
-                         *(", ".join("none left" if "nothing_to_learn" in r else fmt(r[k]) for r in runs)
-                           for k in ("reach_90", "best", "final", "held_out")),
-                         *(", ".join("none left" if "nothing_to_learn" in r else fmt(r["held_out"]) for r in ours)
-                           or "-" for ours in (dac, bc)),
+                         *(seed_figures(runs, k) for k in ("reach_90", "best", "final", "held_out")),
+                         seed_figures(dac, "held_out"), seed_figures(bc, "held_out"),
                          "-" if LIBRARY[method].gradient_steps else against_dac(runs, dac)])
     if not rows:
         return ""
@@ -546,13 +554,6 @@ def library_table(args: argparse.Namespace, results: dict[str, dict[str, list]],
 def report(args: argparse.Namespace) -> None:
     from dac_ros.plotting import plot_seed_curves
 
-    fmt = lambda xs: ", ".join("never" if x is None else (f"{x:.2f}" if isinstance(x, float) else str(x))  # noqa: E731
-                               for x in xs)
-
-    def cell_text(runs: list[dict[str, Any]], key: str) -> str:
-        """One figure per seed; ``none left`` where subsampling left no demonstration step to learn from."""
-        return ", ".join("none left" if "nothing_to_learn" in r else fmt([r[key]]) for r in runs) or "-"
-
     rows, results, missing, curves, carried, grid = [], {}, [], {}, {}, []
     args = whole_plan(args)   # the section covers every cell, whichever cells this command trained
     usable = {source: successful_recorded(args, source) for source in args.sources}
@@ -575,7 +576,7 @@ def report(args: argparse.Namespace) -> None:
         have = usable.get(source)
         demos = str(count) if have is None or have >= count else f"{have} ({count} asked)"
         rows.append([source, demos, str(sub),
-                     *(cell_text(runs, key) for runs in (dac, bc) for key in ("reach_90", "best", "final", "held_out")),
+                     *(seed_figures(runs, key) for runs in (dac, bc) for key in ("reach_90", "best", "final", "held_out")),
                      verdict([r["held_out"] for r in dac], [r["held_out"] for r in bc])])
         grid.append(Cell(source, count, sub, dac, bc, rows[-1][-1]))
         if dac and sub == 1 and count == max(args.counts):
@@ -649,7 +650,7 @@ def status(args: argparse.Namespace) -> None:
 
 def main() -> int:
     if sys.argv[1:2] == ["--train"]:   # a library run's process: train (its final policy is tested by the runner)
-        return train(Path(sys.argv[sys.argv.index("--train") + 1]), sys.argv[sys.argv.index("--") + 1:]) or 0
+        return train(Path(sys.argv[2]), sys.argv[sys.argv.index("--") + 1:]) or 0
     if "--deploy" in sys.argv:   # one run's process: train, then choose and test the deployed checkpoint
         i = sys.argv.index("--deploy")
         return train_then_deploy(sys.argv[i + 1], Path(sys.argv[i + 2]), sys.argv[sys.argv.index("--") + 1:],
