@@ -9,7 +9,8 @@ transitions. The full update runs four times on the same networks and batches: a
 agent runs it, with autograd's discriminator step instead of the MLP discriminator's
 hand-written (closed-form) one, with torch's ``Optimizer.step`` instead of LeanAdam's, and
 with each TD3 batch's rewards scored in a discriminator pass of its own instead of up to
-``SCORED_TOGETHER`` batches in one.
+``SCORED_TOGETHER`` batches in one, and with the discriminator's tanh layers computed by
+``torch.tanh`` instead of ``logistic_tanh``.
 The contestants are timed in turns (the order rotating each round), ``--repeats`` times,
 and medians reported, of wall-clock time and of the thread's CPU time (on a shared
 machine the latter leaves out the time other processes hold the core); the closed-form
@@ -41,12 +42,14 @@ from report import markdown_table, write_section  # noqa: E402
 
 from dac_ros.core import AgentConfig, DACAgent, Episode, TD3Config, variant  # noqa: E402
 from dac_ros.core.agent import SCORED_TOGETHER  # noqa: E402
+from dac_ros.core.networks import LogisticTanh  # noqa: E402
 
 OBS_DIM, ACT_DIM = 42, 3
 DAC = "DAC full update (ours)"
 AUTOGRAD = "DAC full update, autograd discriminator step"
 TORCH_STEP = "DAC full update, torch's Optimizer.step"
 ONE_BY_ONE = "DAC full update, each TD3 batch scored on its own"
+TORCH_TANH = "DAC full update, torch.tanh"
 
 
 def random_episode(rng: np.random.Generator, steps: int) -> Episode:
@@ -66,6 +69,15 @@ def with_torch_optimizers(agent: DACAgent) -> DACAgent:
         plain = torch.optim.Adam(group["params"], lr=group["lr"], fused=group["fused"], foreach=group["foreach"])
         plain.load_state_dict(lean.state_dict())
         setattr(owner, attr, plain)
+    return agent
+
+
+def with_torch_tanh(agent: DACAgent) -> DACAgent:
+    """``agent`` with its discriminator's ``LogisticTanh`` layers replaced by ``nn.Tanh`` (the same function)."""
+    net = agent.reward_model.network.mlp.net
+    for i, layer in enumerate(net):
+        if isinstance(layer, LogisticTanh):
+            net[i] = torch.nn.Tanh()
     return agent
 
 
@@ -142,6 +154,7 @@ def main() -> None:
         AUTOGRAD: our_agent("dac", np.random.default_rng(1), args.fill, closed_form=False),  # same data
         TORCH_STEP: with_torch_optimizers(our_agent("dac", np.random.default_rng(1), args.fill)),  # same data
         ONE_BY_ONE: our_agent("dac", np.random.default_rng(1), args.fill, scored_together=1),  # same data
+        TORCH_TANH: with_torch_tanh(our_agent("dac", np.random.default_rng(1), args.fill)),  # same data
         "TD3 update alone (ours)": our_agent("td3", rng, args.fill),
         "SB3 TD3.train()": sb3_model(rng, args.fill),
     }
@@ -227,15 +240,23 @@ def main() -> None:
                     "discriminator does not change during the TD3 steps of the paper's schedule; the same rewards "
                     "bit for bit) against a pass per batch")
     body += text
+    tanh_gain, tanh_cpu, tanh_wall, text = gain_over(
+        TORCH_TANH, "The discriminator's tanh layers computed as `2 * sigmoid(2x) - 1` "
+                    "(`dac_ros.core.networks.logistic_tanh`: the same function to float32 rounding; torch's "
+                    "CPU tanh kernel runs no faster with AVX2 or AVX-512 than without, its sigmoid does) against "
+                    "`torch.tanh`")
+    body += text
     headline = (f"full DAC update {medians[dac] / sb3:.2f}x SB3 TD3 train() (goal 1.0x); our TD3 update alone "
                 f"{medians[td3] / sb3:.2f}x; the closed-form discriminator step makes the full update {gain - 1:+.0%} "
                 f"faster than autograd's, LeanAdam {lean_gain - 1:+.0%} faster than Optimizer.step, scoring the TD3 "
-                f"batches together {scoring_gain - 1:+.0%} faster than one by one")
+                f"batches together {scoring_gain - 1:+.0%} faster than one by one, logistic_tanh "
+                f"{tanh_gain - 1:+.0%} faster than torch.tanh")
     write_section("update_speed", "Update speed: full DAC update vs SB3 TD3 train()", body,
                   {"updates": args.updates, "repeats": args.repeats, "rates": rates, "medians": medians,
                    "cpu_rates": cpu_rates, "cpu_medians": cpu_medians, "closed_form_gain_cpu": by_cpu,
                    "closed_form_gain_wall": by_wall, "lean_adam_gain_cpu": lean_cpu, "lean_adam_gain_wall": lean_wall,
                    "scored_together_gain_cpu": scoring_cpu, "scored_together_gain_wall": scoring_wall,
+                   "logistic_tanh_gain_cpu": tanh_cpu, "logistic_tanh_gain_wall": tanh_wall,
                    "flops_per_update": flops, "gemm_gflops": gemm},
                   headline=headline)
     print(body)

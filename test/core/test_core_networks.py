@@ -1,4 +1,5 @@
 """Networks: the fused twin critic is two independent MLPs; the AIRL logit has its structure."""
+import pytest
 import torch
 
 from dac_ros.core.networks import AIRLDiscriminator, FixedDiscriminator, TwinCritic
@@ -115,7 +116,10 @@ def test_hand_written_discriminator_step_gradients_equal_autograd():
                 torch.testing.assert_close(p.grad, e)
 
 
-def test_lean_adam_steps_exactly_as_torch_adam_and_its_state_round_trips():
+@pytest.mark.parametrize("kernel", [{"fused": True}, {"foreach": True},
+                                    {"fused": True, "weight_decay": 0.1, "decoupled_weight_decay": True},
+                                    {"fused": True, "weight_decay": 0.1, "maximize": True}])
+def test_lean_adam_steps_exactly_as_torch_adam_and_its_state_round_trips(kernel):
     from dac_ros.core.networks import LeanAdam
 
     def net():
@@ -123,8 +127,8 @@ def test_lean_adam_steps_exactly_as_torch_adam_and_its_state_round_trips():
         return torch.nn.Sequential(torch.nn.Linear(5, 16), torch.nn.ReLU(), torch.nn.Linear(16, 2))
 
     ours, theirs = net(), net()
-    lean = LeanAdam(list(ours.parameters()), lr=1e-2, fused=True)
-    plain = torch.optim.Adam(list(theirs.parameters()), lr=1e-2, fused=True)
+    lean = LeanAdam(list(ours.parameters()), lr=1e-2, **kernel)
+    plain = torch.optim.Adam(list(theirs.parameters()), lr=1e-2, **kernel)
     x = torch.randn(32, 5, generator=torch.Generator().manual_seed(1))
 
     def step(model, optimizer, k):
@@ -145,7 +149,7 @@ def test_lean_adam_steps_exactly_as_torch_adam_and_its_state_round_trips():
     # A checkpoint loaded into it: it goes on from the loaded state, not from the one it collected before.
     copy = net()
     copy.load_state_dict(theirs.state_dict())
-    resumed = LeanAdam(list(copy.parameters()), lr=1e-2, fused=True)
+    resumed = LeanAdam(list(copy.parameters()), lr=1e-2, **kernel)
     step(copy, resumed, 1)                 # creates (and collects) a fresh state ...
     copy.load_state_dict(theirs.state_dict())
     resumed.load_state_dict(saved)         # ... replaced by the checkpoint's
@@ -157,3 +161,33 @@ def test_lean_adam_steps_exactly_as_torch_adam_and_its_state_round_trips():
     assert all(p.grad is None for p in ours.parameters()) is False
     lean.zero_grad()
     assert all(p.grad is None for p in ours.parameters())
+    # Its step runs outside torch's step wrapper: no step hooks (torch's Adam runs them).
+    calls = []
+    from torch.optim.optimizer import register_optimizer_step_pre_hook
+
+    handle = register_optimizer_step_pre_hook(lambda opt, *_: calls.append(type(opt).__name__))
+    try:
+        step(ours, lean, 8)
+        step(theirs, plain, 8)
+    finally:
+        handle.remove()
+    assert calls == ["Adam"]
+
+
+def test_logistic_tanh_is_tanh_with_tanh_derivatives():
+    """The discriminators' activation is tanh to float32 rounding, with its first and second derivatives
+    (the autograd gradient penalty differentiates through it twice), and keeps tanh's limits."""
+    from dac_ros.core.networks import LogisticTanh, MLPDiscriminator, logistic_tanh
+
+    x = torch.cat([torch.linspace(-30.0, 30.0, 120_001), torch.tensor([0.0, -0.0, 1e-6, -1e-6, 1e-30])])
+    assert (logistic_tanh(x) - torch.tanh(x)).abs().max() <= 2e-7
+    limits = logistic_tanh(torch.tensor([float("inf"), -float("inf"), 100.0, -100.0, float("nan")]))
+    assert limits[:4].tolist() == [1.0, -1.0, 1.0, -1.0] and torch.isnan(limits[4])
+    z = torch.linspace(-8.0, 8.0, 2001, dtype=torch.float64, requires_grad=True)
+    first, = torch.autograd.grad(logistic_tanh(z).sum(), z, create_graph=True)
+    second, = torch.autograd.grad(first.sum(), z)
+    t = torch.tanh(z.detach())
+    torch.testing.assert_close(first.detach(), 1.0 - t * t)
+    torch.testing.assert_close(second, -2.0 * t * (1.0 - t * t))
+    d = MLPDiscriminator(4, 2, (16, 8), torch.Generator().manual_seed(0))
+    assert sum(isinstance(m, LogisticTanh) for m in d.mlp.net) == 2

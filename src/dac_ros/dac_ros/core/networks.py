@@ -18,18 +18,27 @@ from dac_ros.core.buffers import Batch
 
 
 class LeanAdam(torch.optim.Adam):
-    """torch's Adam, stepped through its functional form (``torch.optim.adam.adam``) once its state
-    exists: the same arithmetic on the same state tensors (``state_dict`` and ``load_state_dict`` are
-    torch's), without ``Optimizer.step``'s per-call bookkeeping (hooks, profiler records, collecting
-    the parameters and their state anew). On networks of this size that bookkeeping cost more than
-    the fused update itself (``benchmarks/bench_update_speed.py``)."""
+    """torch's Adam with a lean step once its state exists: the same arithmetic on the same state
+    tensors (``state_dict`` and ``load_state_dict`` are torch's), without ``Optimizer.step``'s per-call
+    bookkeeping (the hook and profiler wrapper torch puts around every optimiser class's ``step``,
+    collecting the parameters and their state anew, grouping them by device). With the fused kernel
+    it increments the step counters and calls ``torch._fused_adam_`` itself; otherwise it steps
+    through torch's functional form (``torch.optim.adam.adam``). On networks of this size that
+    bookkeeping cost more than the fused update itself (``benchmarks/bench_update_speed.py``)."""
 
     def __init__(self, params: Sequence[torch.nn.Parameter], **kwargs):
         super().__init__(params, **kwargs)
         if len(self.param_groups) != 1 or self.param_groups[0]["amsgrad"]:
             raise ValueError("LeanAdam takes one parameter group, without amsgrad")
         self._lean: tuple[list[torch.Tensor], ...] | None = None   # exp_avgs, exp_avg_sqs, steps
+        self._one_kernel = False
 
+    def _patch_step_function(self) -> None:
+        # torch wraps the class's step in its hook and profiler wrapper here; this class runs no
+        # step hooks, so its step stays as written (zero_grad's profiler name is all that is kept).
+        self._zero_grad_profile_name = f"Optimizer.zero_grad#{type(self).__name__}.zero_grad"
+
+    @torch.no_grad()   # as torch's step (which enables grad for a closure itself)
     def step(self, closure=None):  # noqa: ANN001, ANN201 - torch's signature
         params = self.param_groups[0]["params"]
         grads = [p.grad for p in params]
@@ -39,10 +48,19 @@ class LeanAdam(torch.optim.Adam):
                 state = [self.state[p] for p in params]
                 self._lean = ([s["exp_avg"] for s in state], [s["exp_avg_sq"] for s in state],
                               [s["step"] for s in state])
+                # One fused call needs every parameter on one device, in one dtype (torch groups them).
+                self._one_kernel = len({(p.device, p.dtype) for p in params}) == 1
             return loss
         group = self.param_groups[0]
         exp_avgs, exp_avg_sqs, steps = self._lean
         beta1, beta2 = group["betas"]
+        if group["fused"] and self._one_kernel:
+            torch._foreach_add_(steps, 1)
+            kernel = torch._fused_adamw_ if group["decoupled_weight_decay"] else torch._fused_adam_
+            kernel(params, grads, exp_avgs, exp_avg_sqs, [], steps, amsgrad=False, lr=group["lr"], beta1=beta1,
+                   beta2=beta2, weight_decay=group["weight_decay"], eps=group["eps"], maximize=group["maximize"],
+                   grad_scale=None, found_inf=None)
+            return None
         adam_update(params, grads, exp_avgs, exp_avg_sqs, [], steps, foreach=group["foreach"], fused=group["fused"],
                     capturable=False, differentiable=False, decoupled_weight_decay=group["decoupled_weight_decay"],
                     amsgrad=False, beta1=beta1, beta2=beta2, lr=group["lr"], weight_decay=group["weight_decay"],
@@ -74,6 +92,22 @@ def _uniform_(tensor: torch.Tensor, fan_in: int, generator: torch.Generator) -> 
     bound = 1.0 / math.sqrt(fan_in)
     with torch.no_grad():
         tensor.uniform_(-bound, bound, generator=generator)
+
+
+def logistic_tanh(x: torch.Tensor) -> torch.Tensor:
+    """``tanh(x)``, computed as ``2 * sigmoid(2 x) - 1``: the same function (float32 results within
+    2e-7 of ``torch.tanh``'s, tested; differentiable, with the same derivatives), about four times
+    faster on the CPU: torch's tanh kernel runs there no faster with AVX2 or AVX-512 than without,
+    its sigmoid does. The tanh layers were the largest share of the discriminator step's element-wise
+    time (``benchmarks/bench_update_speed.py`` measures the full update with each)."""
+    return torch.sigmoid(x * 2.0) * 2.0 - 1.0
+
+
+class LogisticTanh(nn.Module):
+    """:func:`logistic_tanh` as a layer (the discriminators' activation, in place of ``nn.Tanh``)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return logistic_tanh(x)
 
 
 class MLP(nn.Module):
@@ -232,7 +266,7 @@ class MLPDiscriminator(nn.Module):
         #: The batch fields the logit depends on, in input order (the gradient penalty is taken over them).
         self.penalty_inputs = ("obs", "act") if self.judges_actions else ("obs", "next_obs")
         width = obs_dim + (act_dim if self.judges_actions else obs_dim)
-        self.mlp = orthogonal_init_(MLP(width, hidden, 1, nn.Tanh, generator), generator)
+        self.mlp = orthogonal_init_(MLP(width, hidden, 1, LogisticTanh, generator), generator)
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor | None = None,
                 next_weight: torch.Tensor | None = None) -> torch.Tensor:
@@ -243,6 +277,11 @@ class MLPDiscriminator(nn.Module):
         """The MLP's input rows of a batch: ``[obs, act]`` (a view, no copy) or ``[obs, next_obs]``."""
         return batch.obs_act if self.judges_actions else torch.cat([batch.obs, batch.next_obs], dim=-1)
 
+    def _layers(self) -> tuple[list[nn.Linear], list[nn.Module]]:
+        """The MLP's linear layers and, between them, its (tanh) activations."""
+        return ([m for m in self.mlp.net if isinstance(m, nn.Linear)],
+                [m for m in self.mlp.net if not isinstance(m, nn.Linear)])
+
     def logits_with_input_grad(self, x: torch.Tensor, n_grad: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Logits of ``x = [obs, act]`` ``(N, in)`` -> ``(N,)``, and ``d logit / d x`` of the last
         ``n_grad`` rows, ``(n_grad, in)``.
@@ -252,11 +291,11 @@ class MLPDiscriminator(nn.Module):
         pass and no double backpropagation. Equal to ``autograd.grad`` of :meth:`forward`
         (tested); it is the readable reference that :meth:`loss_gradients_` is tested against.
         """
-        linears = [m for m in self.mlp.net if isinstance(m, nn.Linear)]
+        linears, activations = self._layers()
         hidden = []
         h = x
-        for layer in linears[:-1]:
-            h = torch.tanh(layer(h))
+        for layer, activation in zip(linears[:-1], activations):
+            h = activation(layer(h))
             hidden.append(h[-n_grad:])
         logits = linears[-1](h).squeeze(-1)
         grad = linears[-1].weight.expand(n_grad, -1)  # d logit / d h_last
@@ -283,11 +322,11 @@ class MLPDiscriminator(nn.Module):
         Returns:
             ``(GAN loss, penalty, mean expert logit, mean policy logit)``, scalars.
         """
-        linears = [m for m in self.mlp.net if isinstance(m, nn.Linear)]
+        linears, activations = self._layers()
         hiddens, out = linears[:-1], linears[-1]
         acts = [x]                                    # h_0 = x, h_k = tanh(z_k)
-        for layer in hiddens:
-            acts.append(torch.tanh(torch.addmm(layer.bias, acts[-1], layer.weight.t())))
+        for layer, activation in zip(hiddens, activations):
+            acts.append(activation(torch.addmm(layer.bias, acts[-1], layer.weight.t())))
         logits = torch.addmm(out.bias, acts[-1], out.weight.t()).squeeze(-1)
         policy_l, expert_l = logits[:n], logits[n:2 * n]
         gan = F.softplus(-expert_l).mul(expert_weights).mean() + F.softplus(policy_l).mean()
@@ -353,8 +392,8 @@ class AIRLDiscriminator(nn.Module):
                  gamma: float = 0.99):
         super().__init__()
         self.gamma = gamma
-        self.g = orthogonal_init_(MLP(obs_dim, hidden, 1, nn.Tanh, generator), generator)
-        self.h = orthogonal_init_(MLP(obs_dim, hidden, 1, nn.Tanh, generator), generator)
+        self.g = orthogonal_init_(MLP(obs_dim, hidden, 1, LogisticTanh, generator), generator)
+        self.h = orthogonal_init_(MLP(obs_dim, hidden, 1, LogisticTanh, generator), generator)
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor | None = None,
                 next_weight: torch.Tensor | None = None) -> torch.Tensor:
