@@ -20,7 +20,10 @@ measurements, and are left out of the summary.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import fcntl
 import json
+import os
 import platform
 import re
 import subprocess
@@ -28,7 +31,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 BENCH_DIR = Path(__file__).resolve().parent
 REPORT = BENCH_DIR / "REPORT.md"
@@ -163,6 +166,25 @@ def _appended(text: str, section: str) -> str:
     return text[:appendix] + section + "\n\n" + text[appendix:]
 
 
+@contextlib.contextmanager
+def _report_lock(report: Path) -> Iterator[None]:
+    """One read-modify-write of ``report`` at a time, across processes (benchmarks run side by side,
+    each writing its section at its end): an exclusive lock on the report's folder."""
+    folder = os.open(report.parent, os.O_RDONLY)
+    try:
+        fcntl.flock(folder, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(folder)                            # releases the lock
+
+
+def _replace(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` whole or not at all (a reader never sees half a report)."""
+    partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
+    partial.write_text(text)
+    os.replace(partial, path)
+
+
 def write_section(name: str, title: str, body_markdown: str, raw: dict[str, Any] | None = None,
                   headline: str | None = None) -> Path:
     """Replace (or append) the section ``name`` of REPORT.md, rebuild the summary, and store ``raw`` as JSON.
@@ -183,13 +205,14 @@ def write_section(name: str, title: str, body_markdown: str, raw: dict[str, Any]
                f"_Measured {stamp} at revision {git_revision()} on {machine_description()}._\n\n"
                + (f"<!-- headline: {headline} -->\n\n" if headline else "")
                + f"{body_markdown.strip()}\n<!-- END {name} -->")
-    text = REPORT.read_text() if REPORT.exists() else HEADER
     pattern = re.compile(rf"<!-- BEGIN {re.escape(name)} -->.*?<!-- END {re.escape(name)} -->", re.S)
-    if pattern.search(text):
-        text = pattern.sub(lambda _: section, text)
-    else:
-        text = _appended(text, section)
-    REPORT.write_text(with_summary(text))
+    with _report_lock(REPORT):
+        text = REPORT.read_text() if REPORT.exists() else HEADER
+        if pattern.search(text):
+            text = pattern.sub(lambda _: section, text)
+        else:
+            text = _appended(text, section)
+        _replace(REPORT, with_summary(text))
     if raw is not None:
         RESULTS.mkdir(exist_ok=True)
         (RESULTS / f"{name}.json").write_text(json.dumps(raw, indent=2, sort_keys=True) + "\n")
@@ -198,9 +221,10 @@ def write_section(name: str, title: str, body_markdown: str, raw: dict[str, Any]
 
 def remove_section(name: str) -> None:
     """Drop section ``name`` from REPORT.md (e.g. once merged into another); its JSON stays."""
-    if REPORT.exists():
-        pattern = re.compile(rf"\n*<!-- BEGIN {re.escape(name)} -->.*?<!-- END {re.escape(name)} -->\n?", re.S)
-        REPORT.write_text(with_summary(pattern.sub("\n\n", REPORT.read_text()).rstrip() + "\n"))
+    pattern = re.compile(rf"\n*<!-- BEGIN {re.escape(name)} -->.*?<!-- END {re.escape(name)} -->\n?", re.S)
+    with _report_lock(REPORT):
+        if REPORT.exists():
+            _replace(REPORT, with_summary(pattern.sub("\n\n", REPORT.read_text()).rstrip() + "\n"))
 
 
 def markdown_table(header: list[str], rows: list[list[Any]]) -> str:
@@ -222,10 +246,11 @@ def main() -> int:
     if not path.exists():
         print(f"report.py: error: {path}: no such file", file=sys.stderr)
         return 1
-    text = path.read_text()
-    new = with_summary(text)
-    if new != text:
-        path.write_text(new)
+    with _report_lock(path):
+        text = path.read_text()
+        new = with_summary(text)
+        if new != text:
+            _replace(path, new)
     print(f"{path}: summary of {len([s for s in sections(new) if not s.name.startswith('appendix_')])} sections")
     return 0
 
