@@ -185,6 +185,8 @@ def main() -> None:
     cpu_medians = {name: statistics.median(r) for name, r in cpu_rates.items()}
     load_end = os.getloadavg()[0]
     sb3 = medians["SB3 TD3.train()"]
+    dac_over_sb3 = [a / b for a, b in zip(cpu_rates[DAC], cpu_rates["SB3 TD3.train()"])]
+    paired, wins = statistics.median(dac_over_sb3), sum(r > 1.0 for r in dac_over_sb3)
     gflops = {name: flops[name] * m / 1e9 for name, m in medians.items()}
     rows = [[name, f"{m:.1f}", f"{min(rates[name]):.1f}-{max(rates[name]):.1f}", f"{cpu_medians[name]:.1f}",
              f"{m / sb3:.2f}x", f"{flops[name] / 1e6:.1f}", f"{gflops[name]:.0f}"] for name, m in medians.items()]
@@ -208,7 +210,10 @@ def main() -> None:
                               "MFLOP/update", "GFLOP/s"], rows)
             + "\n\nOne matrix product alone, same thread: "
             + ", ".join(f"{k} {v:.0f} GFLOP/s" for k, v in gemm.items())
-            + f".\n\nRatio full DAC update / SB3 TD3 train(): **{medians[dac] / sb3:.2f}x** (goal: at least 1.0x). "
+            + f".\n\nRatio full DAC update / SB3 TD3 train(): **{medians[dac] / sb3:.2f}x** (goal: at least 1.0x); "
+              f"round by round (the two timed next to each other, so the host's changing speed cancels) "
+              f"{paired:.2f}x (median of the rounds' ratios of CPU-time rates), the full update the faster in "
+              f"{wins} of {args.repeats} rounds. "
               f"The discriminator adds {flops[dac] / flops[td3] - 1:.0%} to the TD3 step's operations; run at the TD3 "
               f"step's rate, the full update would make {at_td3_rate:.0f} updates/s, {at_td3_rate / sb3:.2f}x. It runs "
               f"at {extra_flops / extra_seconds / 1e9:.0f} GFLOP/s instead: at the {disc_gemm:.0f} GFLOP/s of a "
@@ -246,7 +251,8 @@ def main() -> None:
                     "CPU tanh kernel runs no faster with AVX2 or AVX-512 than without, its sigmoid does) against "
                     "`torch.tanh`")
     body += text
-    headline = (f"full DAC update {medians[dac] / sb3:.2f}x SB3 TD3 train() (goal 1.0x); our TD3 update alone "
+    headline = (f"full DAC update {medians[dac] / sb3:.2f}x SB3 TD3 train() (goal 1.0x; round by round {paired:.2f}x, "
+                f"faster in {wins} of {args.repeats} rounds); our TD3 update alone "
                 f"{medians[td3] / sb3:.2f}x; the closed-form discriminator step makes the full update {gain - 1:+.0%} "
                 f"faster than autograd's, LeanAdam {lean_gain - 1:+.0%} faster than Optimizer.step, scoring the TD3 "
                 f"batches together {scoring_gain - 1:+.0%} faster than one by one, logistic_tanh "
@@ -257,6 +263,7 @@ def main() -> None:
                    "closed_form_gain_wall": by_wall, "lean_adam_gain_cpu": lean_cpu, "lean_adam_gain_wall": lean_wall,
                    "scored_together_gain_cpu": scoring_cpu, "scored_together_gain_wall": scoring_wall,
                    "logistic_tanh_gain_cpu": tanh_cpu, "logistic_tanh_gain_wall": tanh_wall,
+                   "dac_over_sb3_cpu": dac_over_sb3,
                    "flops_per_update": flops, "gemm_gflops": gemm},
                   headline=headline)
     print(body)
