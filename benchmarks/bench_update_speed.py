@@ -5,7 +5,7 @@ TD3 step (twin critics, the delayed actor every second step, target updates), wi
 reward of the TD3 batch recomputed by the discriminator. SB3's ``TD3.train()`` does the
 TD3 step alone. Same 400-300 networks, batch 100, policy delay 2, one CPU thread,
 Kuka-Reach dimensions (42-dim observation, 3-dim action); buffers pre-filled with random
-transitions. The full update runs four times on the same networks and batches: as the
+transitions. The full update runs five times on the same networks and batches: as the
 agent runs it, with autograd's discriminator step instead of the MLP discriminator's
 hand-written (closed-form) one, with torch's ``Optimizer.step`` instead of LeanAdam's, and
 with each TD3 batch's rewards scored in a discriminator pass of its own instead of up to
