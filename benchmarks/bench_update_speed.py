@@ -185,7 +185,12 @@ def main() -> None:
     cpu_medians = {name: statistics.median(r) for name, r in cpu_rates.items()}
     load_end = os.getloadavg()[0]
     sb3 = medians["SB3 TD3.train()"]
-    dac_over_sb3 = [a / b for a, b in zip(cpu_rates[DAC], cpu_rates["SB3 TD3.train()"])]
+
+    def per_round(by: dict[str, list[float]], other: str) -> list[float]:
+        """The full update's rate over ``other``'s, round by round (timed next to each other: same load)."""
+        return [a / b for a, b in zip(by[DAC], by[other])]
+
+    dac_over_sb3 = per_round(cpu_rates, "SB3 TD3.train()")
     paired, wins = statistics.median(dac_over_sb3), sum(r > 1.0 for r in dac_over_sb3)
     gflops = {name: flops[name] * m / 1e9 for name, m in medians.items()}
     rows = [[name, f"{m:.1f}", f"{min(rates[name]):.1f}-{max(rates[name]):.1f}", f"{cpu_medians[name]:.1f}",
@@ -223,8 +228,7 @@ def main() -> None:
     def gain_over(other: str, what: str) -> tuple[float, list[float], list[float], str]:
         """The full update against ``other``, round by round (same load): the median ratio of CPU-time
         rates, the ratios of CPU-time and of wall-clock rates, and a sentence saying so."""
-        by_cpu = [a / b for a, b in zip(cpu_rates[dac], cpu_rates[other])]
-        by_wall = [a / b for a, b in zip(rates[dac], rates[other])]
+        by_cpu, by_wall = per_round(cpu_rates, other), per_round(rates, other)
         gain = statistics.median(by_cpu)
         return gain, by_cpu, by_wall, (
             f"\n\n{what}: the full update is **{gain - 1:+.0%}** faster (median over rounds of the ratio of "

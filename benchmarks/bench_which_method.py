@@ -543,8 +543,8 @@ def library_table(args: argparse.Namespace, results: dict[str, dict[str, list]],
             "teleop preset drops more: the steps with no action component above 0.05): GAIL and AIRL "
             f"{args.adversarial_steps} env steps, evaluated every {args.adversarial_eval_every} env steps on the same "
             "50 layouts (so their first evaluation at the threshold lies up to that many env steps after the "
-            f"crossing); BC {args.bc_steps} gradient steps, evaluated every {BC_EVAL_EVERY} as the project's BC is; their final "
-            "policy tested on the held-out layouts (no checkpoint is chosen). *steps to " + pct + "*: env steps, "
+            f"crossing); BC {args.bc_steps} gradient steps, evaluated every {BC_EVAL_EVERY} as the project's BC is; "
+            "their final policy tested on the held-out layouts (no checkpoint is chosen). *steps to " + pct + "*: env steps, "
             "BC's gradient steps. *DAC held-out*, *BC held-out*: the project's deployed checkpoints in the same cell "
             "(the table above). *against DAC*: their median env steps to " + pct + " over DAC's in the same cell.\n\n"
             + markdown_table(["source", "demos", "subsampling", "method", "seeds", f"steps to {pct}", "best",
@@ -576,7 +576,8 @@ def report(args: argparse.Namespace) -> None:
         have = usable.get(source)
         demos = str(count) if have is None or have >= count else f"{have} ({count} asked)"
         rows.append([source, demos, str(sub),
-                     *(seed_figures(runs, key) for runs in (dac, bc) for key in ("reach_90", "best", "final", "held_out")),
+                     *(seed_figures(runs, key) for runs in (dac, bc)
+                       for key in ("reach_90", "best", "final", "held_out")),
                      verdict([r["held_out"] for r in dac], [r["held_out"] for r in bc])])
         grid.append(Cell(source, count, sub, dac, bc, rows[-1][-1]))
         if dac and sub == 1 and count == max(args.counts):

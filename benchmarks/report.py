@@ -20,7 +20,6 @@ measurements, and are left out of the summary.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import fcntl
 import json
 import os
@@ -31,7 +30,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable
 
 BENCH_DIR = Path(__file__).resolve().parent
 REPORT = BENCH_DIR / "REPORT.md"
@@ -166,23 +165,26 @@ def _appended(text: str, section: str) -> str:
     return text[:appendix] + section + "\n\n" + text[appendix:]
 
 
-@contextlib.contextmanager
-def _report_lock(report: Path) -> Iterator[None]:
-    """One read-modify-write of ``report`` at a time, across processes (benchmarks run side by side,
-    each writing its section at its end): an exclusive lock on the report's folder."""
-    folder = os.open(report.parent, os.O_RDONLY)
+def _rewrite(path: Path, edit: Callable[[str], str], missing: str | None = None) -> str | None:
+    """Apply ``edit`` to the text of ``path`` (``missing`` when there is none yet; without it a missing
+    file is left alone) and rebuild its summary. One read-modify-write at a time across processes
+    (benchmarks run side by side write their sections at their ends: an exclusive lock on the report's
+    folder), and the file written whole or not at all (aside, then renamed: a reader never sees half a
+    report). Returns the new text (None where nothing was there)."""
+    folder = os.open(path.parent, os.O_RDONLY)
     try:
         fcntl.flock(folder, fcntl.LOCK_EX)
-        yield
+        if not path.exists() and missing is None:
+            return None
+        text = path.read_text() if path.exists() else missing
+        new = with_summary(edit(text))
+        if new != text:
+            partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
+            partial.write_text(new)
+            os.replace(partial, path)
+        return new
     finally:
         os.close(folder)                            # releases the lock
-
-
-def _replace(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` whole or not at all (a reader never sees half a report)."""
-    partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
-    partial.write_text(text)
-    os.replace(partial, path)
 
 
 def write_section(name: str, title: str, body_markdown: str, raw: dict[str, Any] | None = None,
@@ -206,13 +208,8 @@ def write_section(name: str, title: str, body_markdown: str, raw: dict[str, Any]
                + (f"<!-- headline: {headline} -->\n\n" if headline else "")
                + f"{body_markdown.strip()}\n<!-- END {name} -->")
     pattern = re.compile(rf"<!-- BEGIN {re.escape(name)} -->.*?<!-- END {re.escape(name)} -->", re.S)
-    with _report_lock(REPORT):
-        text = REPORT.read_text() if REPORT.exists() else HEADER
-        if pattern.search(text):
-            text = pattern.sub(lambda _: section, text)
-        else:
-            text = _appended(text, section)
-        _replace(REPORT, with_summary(text))
+    _rewrite(REPORT, lambda text: pattern.sub(lambda _: section, text) if pattern.search(text)
+             else _appended(text, section), missing=HEADER)
     if raw is not None:
         RESULTS.mkdir(exist_ok=True)
         (RESULTS / f"{name}.json").write_text(json.dumps(raw, indent=2, sort_keys=True) + "\n")
@@ -222,9 +219,7 @@ def write_section(name: str, title: str, body_markdown: str, raw: dict[str, Any]
 def remove_section(name: str) -> None:
     """Drop section ``name`` from REPORT.md (e.g. once merged into another); its JSON stays."""
     pattern = re.compile(rf"\n*<!-- BEGIN {re.escape(name)} -->.*?<!-- END {re.escape(name)} -->\n?", re.S)
-    with _report_lock(REPORT):
-        if REPORT.exists():
-            _replace(REPORT, with_summary(pattern.sub("\n\n", REPORT.read_text()).rstrip() + "\n"))
+    _rewrite(REPORT, lambda text: pattern.sub("\n\n", text).rstrip() + "\n")
 
 
 def markdown_table(header: list[str], rows: list[list[Any]]) -> str:
@@ -246,11 +241,7 @@ def main() -> int:
     if not path.exists():
         print(f"report.py: error: {path}: no such file", file=sys.stderr)
         return 1
-    with _report_lock(path):
-        text = path.read_text()
-        new = with_summary(text)
-        if new != text:
-            _replace(path, new)
+    new = _rewrite(path, lambda text: text)
     print(f"{path}: summary of {len([s for s in sections(new) if not s.name.startswith('appendix_')])} sections")
     return 0
 
