@@ -61,6 +61,8 @@ def library_tuned(algo: str) -> Path:
 
 SETTINGS = {"kuka": lambda algo: HERE / "imitation" / f"kuka_{algo}.json", "seals-hopper": library_tuned}
 TUNING_SEED = 0
+ADVERSARIAL = ("airl", "gail")   # the library's methods, each with both settings on the tuning seed
+METHODS = (*ADVERSARIAL, "dac", "bc")
 PLOT = HERE / "plots" / "peers_kukareach.png"
 
 
@@ -198,11 +200,11 @@ def planned(args: argparse.Namespace) -> list[tuple[str, int, str]]:
     """Every run of the benchmark as (method, seed, settings tag); later seeds of the library's
     methods appear once the tuning seed has chosen their settings."""
     runs = []
-    for algo in ("airl", "gail"):   # the longest first
+    for algo in ADVERSARIAL:   # the longest first
         runs += [(algo, TUNING_SEED, tag) for tag in SETTINGS]
         tag = chosen_settings(args, algo)
         runs += [(algo, s, tag or "?") for s in args.seeds if s != TUNING_SEED]
-    return runs + [(m, s, "") for m in ("dac", "bc") for s in args.seeds]
+    return runs + [(m, s, "") for m in METHODS if m not in ADVERSARIAL for s in args.seeds]
 
 
 def train_all(args: argparse.Namespace) -> None:
@@ -210,8 +212,9 @@ def train_all(args: argparse.Namespace) -> None:
     library's later seeds wait on the tuning runs that choose their settings."""
     pool, started = RunPool(args.jobs), set()
     while True:
-        todo = [r for r in planned(args) if r[2] != "?" and r not in started and not complete(args, *r)]
-        waiting = [r for r in planned(args) if r[2] == "?"]
+        todo = [r for r in planned(args) if r[0] in args.methods and r[2] != "?" and r not in started
+                and not complete(args, *r)]
+        waiting = [r for r in planned(args) if r[0] in args.methods and r[2] == "?"]
         if not todo and not pool.running and not waiting:
             return
         while todo and not pool.full:
@@ -328,6 +331,8 @@ def main() -> int:
     parser.add_argument("--adversarial-steps", type=int, default=300_000, help="GAIL's and AIRL's env steps")
     parser.add_argument("--adversarial-eval-every", type=int, default=10_000)
     parser.add_argument("--held-out-episodes", type=int, default=100)
+    parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS),
+                        help="the methods whose runs to make (the report shows every run there is)")
     parser.add_argument("--jobs", type=int, default=2, help="runs at a time (one core each)")
     parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench_peers")
     parser.add_argument("--status", action="store_true")
