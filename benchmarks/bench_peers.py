@@ -232,6 +232,18 @@ def first_reaching(evals: list[dict[str, Any]], threshold: float) -> int | None:
     return next((int(e["x"]) for e in evals if e["success_rate"] >= threshold), None)
 
 
+def last_below(curve: tuple[list[int], list[float]], threshold: float) -> int:
+    """The steps of the last evaluation below ``threshold`` before the first at or above it: the
+    crossing lies after them (at most at the first evaluation at or above)."""
+    xs, rates = curve
+    first = next(i for i, rate in enumerate(rates) if rate >= threshold)
+    return int(xs[first - 1]) if first else 0
+
+
+def median_of(xs: list[int]) -> int:
+    return sorted(xs)[len(xs) // 2]
+
+
 def report(args: argparse.Namespace) -> None:
     from dac_ros.plotting import plot_seed_curves
 
@@ -262,7 +274,7 @@ def report(args: argparse.Namespace) -> None:
         if label != "bc":
             curves[label] = [r["curve"] for r in runs]
         if all(x is not None for x in reached):
-            medians[label] = sorted(reached)[len(reached) // 2]
+            medians[label] = median_of(reached)
         elif all(x is None for x in reached):   # none there yet: each would get there after the steps it ran
             never[label] = min(r["last_x"] for r in runs)
     PLOT.parent.mkdir(exist_ok=True)
@@ -272,8 +284,11 @@ def report(args: argparse.Namespace) -> None:
     dac = medians.get("dac")
     for label, median in medians.items():
         if label.startswith(("gail", "airl")) and dac:
+            low, high = (median_of([last_below(r["curve"], 0.9) for r in groups[side]]) for side in (label, "dac"))
             ratios.append(f"{label}: {median / dac:.2f}x DAC's env steps to 90 % (medians over seeds, "
-                          f"{median} against {dac})")
+                          f"{median} against {dac}); each method crossed 90 % after its last evaluation below "
+                          f"(medians {low} and {high}), so the ratio lies between {low / dac:.1f}x and "
+                          f"{median / max(high, 1):.1f}x")
     for label, steps in never.items():
         if label.startswith(("gail", "airl")) and dac:
             ratios.append(f"{label}: more than {steps / dac:.2f}x DAC's env steps to 90 % (never there in its "
