@@ -91,6 +91,49 @@ def test_episode_schedule_books_the_episode_length_after_warmup(demos):
     assert agent.pending_updates == 0 and agent.update() == {}
 
 
+@pytest.mark.parametrize("catch_up", [False, True])
+def test_catch_up_books_the_random_steps_once_when_they_are_done(demos, catch_up):
+    agent = DACAgent(4, 2, dataclasses.replace(SMALL, start_steps=5, catch_up=catch_up), demos, seed=0)
+    o = np.zeros(4, np.float32)
+    a = np.zeros(2, np.float32)
+    for i in range(4):  # an episode that ends before start_steps: nothing yet, either way
+        agent.observe(o, a, o, False, i == 3)
+    assert agent.pending_updates == 0
+    for i in range(6):  # the episode that crosses start_steps (env steps 5-10)
+        agent.observe(o, a, o, i == 5, False)
+    assert agent.pending_updates == (10 if catch_up else 6)   # every env step so far, or only its own
+    for i in range(3):  # later episodes earn their own steps only
+        agent.observe(o, a, o, i == 2, False)
+    assert agent.pending_updates == (13 if catch_up else 9)
+    assert agent.update()["td3_steps"] == agent.td3_steps == (13 if catch_up else 9)
+
+
+@pytest.mark.parametrize("catch_up", [False, True])
+def test_catch_up_with_the_step_schedule_books_every_step_at_start_steps(demos, catch_up):
+    agent = DACAgent(4, 2, dataclasses.replace(SMALL, start_steps=4, schedule="step", updates_per_step=0.5,
+                                               catch_up=catch_up), demos, seed=0)
+    o = np.zeros(4, np.float32)
+    for _ in range(3):
+        agent.observe(o, np.zeros(2, np.float32), o, False, False)
+    assert agent.pending_updates == 0
+    agent.observe(o, np.zeros(2, np.float32), o, False, False)   # the 4th step: start_steps done
+    assert agent.pending_updates == (2 if catch_up else 0)      # 4 x 0.5, or 0.5
+    for _ in range(2):
+        agent.observe(o, np.zeros(2, np.float32), o, False, False)
+    assert agent.pending_updates == (3 if catch_up else 1)      # 3.0, or 1.5
+
+
+def test_catch_up_without_random_steps_changes_nothing(demos):
+    booked = []
+    for catch_up in (False, True):
+        agent = DACAgent(4, 2, dataclasses.replace(SMALL, start_steps=0, catch_up=catch_up), demos, seed=0)
+        o = np.zeros(4, np.float32)
+        for i in range(7):
+            agent.observe(o, np.zeros(2, np.float32), o, i in (2, 6), False)
+        booked.append(agent.pending_updates)
+    assert booked == [7, 7]
+
+
 def test_step_schedule_books_the_ratio(demos):
     agent = DACAgent(4, 2, dataclasses.replace(SMALL, start_steps=0, schedule="step", updates_per_step=0.5),
                      demos, seed=0)

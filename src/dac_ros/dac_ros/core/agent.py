@@ -181,7 +181,7 @@ class DACAgent:
         self.env_steps += 1
         self._episode_steps += 1
         if self.config.schedule == "step" and self.env_steps >= self.config.start_steps:
-            self._book(self.config.updates_per_step)
+            self._book(self.config.updates_per_step * self._earning(1))
         if terminated or truncated:
             self.end_episode()
 
@@ -191,9 +191,15 @@ class DACAgent:
         if self._episode_steps == 0:
             return
         if self.config.schedule == "episode" and self.env_steps >= self.config.start_steps:
-            self._book(self._episode_steps)
+            self._book(self._earning(self._episode_steps))
         self._episode_steps = 0
         self.episodes += 1
+
+    def _earning(self, steps: int) -> int:
+        """The env steps that earn updates when the last ``steps`` of them are booked: those ``steps``, or
+        (``catch_up``) every env step so far when they are the first past ``start_steps``."""
+        first = self.env_steps - steps < self.config.start_steps
+        return self.env_steps if self.config.catch_up and first else steps
 
     def _book(self, updates: float) -> None:
         self._owed += updates        # discriminator steps owed

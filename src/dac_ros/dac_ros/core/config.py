@@ -103,6 +103,12 @@ class AgentConfig:
     normalize_observations: bool = documented(False, "standardise observations with the expert's mean and std (Orsini "
                                              "et al. 2021); off in the paper")
     start_steps: int = documented(1000, "uniformly random exploration steps before training starts (paper: 1000)", check=non_negative)
+    catch_up: bool = documented(False, "when the start_steps random steps are done, book an update for each of "
+                                       "them at once, so the updates keep pace with the env steps from the first "
+                                       "one; off (the paper): only the steps after start_steps earn updates, and "
+                                       "with td3.actor_warmup_updates the actor's first update waits a further "
+                                       "that many env steps. From teleoperated Kuka-Reach demonstrations it "
+                                       "reaches 90 % about 1000 env steps sooner (benchmark report, decay)")
     bc_pretrain_steps: int = documented(0, "behavioural-cloning steps of the actor on the demonstrations before the "
                                            "first env step (minibatches of td3.batch_size, Adam at td3.actor_lr); the "
                                            "actor then explores with its own actions plus noise from the start, not "
