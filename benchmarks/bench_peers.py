@@ -62,7 +62,10 @@ def library_tuned(algo: str) -> Path:
 SETTINGS = {"kuka": lambda algo: HERE / "imitation" / f"kuka_{algo}.json", "seals-hopper": library_tuned}
 TUNING_SEED = 0
 ADVERSARIAL = ("airl", "gail")   # the library's methods, each with both settings on the tuning seed
-METHODS = (*ADVERSARIAL, "dac", "bc")
+#: The project's methods -> their dac_train flags (dac-catch-up: the random start's updates at once, agent.catch_up).
+OURS = {"dac": ["--algo", "dac"], "dac-catch-up": ["--algo", "dac", "--set", "agent.catch_up=true"],
+        "bc": ["--algo", "bc"]}
+METHODS = (*ADVERSARIAL, *OURS)
 PLOT = HERE / "plots" / "peers_kukareach.png"
 
 
@@ -86,7 +89,7 @@ def export_demos(work: Path, demos: int, seed: int) -> Path:
 
 # ------------------------------------------------------------------ the runs
 def run_dir(work: Path, method: str, seed: int, tag: str = "") -> Path:
-    if method in ("dac", "bc"):
+    if method in OURS:
         return work / TASK / f"{method}-s{seed}"
     return work / TASK / f"imitation-{method}{'-' + tag if tag else ''}-s{seed}"
 
@@ -113,14 +116,14 @@ def held_out(path: Path) -> dict[str, Any] | None:
 
 
 def budget(args: argparse.Namespace, method: str) -> int:
-    return {"dac": args.steps, "bc": args.bc_steps}.get(method, args.adversarial_steps)
+    return args.bc_steps if method == "bc" else args.steps if method in OURS else args.adversarial_steps
 
 
 def run_settings(args: argparse.Namespace, method: str, seed: int, tag: str) -> dict[str, Any]:
     """What defines a run: a record of it stands for the run only while these are the same."""
     settings = {"task": TASK, "method": method, "seed": seed, "tag": tag, "demos": args.demos,
                 "budget": budget(args, method), "held_out_episodes": args.held_out_episodes}
-    if method not in ("dac", "bc"):
+    if method not in OURS:
         settings["eval_every"] = args.adversarial_eval_every
     return settings
 
@@ -154,11 +157,11 @@ def complete(args: argparse.Namespace, method: str, seed: int, tag: str = "") ->
 def command(args: argparse.Namespace, method: str, seed: int, tag: str) -> list[str]:
     path = run_dir(args.work, method, seed, tag)
     demos = str(demo_file(args.work, args.demos, seed))
-    if method in ("dac", "bc"):
+    if method in OURS:
         if (path / "checkpoints" / "latest.pt").exists():
             train = [sys.executable, "-m", "dac_ros.train_cli", "--resume", str(path), "--no-progress"]
         else:
-            train = [sys.executable, "-m", "dac_ros.train_cli", "--task", TASK, "--algo", method, "--seed", str(seed),
+            train = [sys.executable, "-m", "dac_ros.train_cli", "--task", TASK, *OURS[method], "--seed", str(seed),
                      "--demos", str(args.demos), "--steps", str(budget(args, method)), "--run-dir", str(path),
                      "--no-progress"]
         return [sys.executable, str(Path(__file__).resolve()), "--held-out-of", str(path),
@@ -281,18 +284,19 @@ def report(args: argparse.Namespace) -> None:
     plot_seed_curves(curves, PLOT, f"{TASK} from {args.demos} scripted demonstrations", "evaluation success rate",
                      hline=0.9)
     ratios = []
-    dac = medians.get("dac")
-    for label, median in medians.items():
-        if label.startswith(("gail", "airl")) and dac:
-            low, high = (median_of([last_below(r["curve"], 0.9) for r in groups[side]]) for side in (label, "dac"))
-            ratios.append(f"{label}: {median / dac:.2f}x DAC's env steps to 90 % (medians over seeds, "
-                          f"{median} against {dac}); each method crossed 90 % after its last evaluation below "
-                          f"(medians {low} and {high}), so the ratio lies between {low / dac:.1f}x and "
-                          f"{median / max(high, 1):.1f}x")
-    for label, steps in never.items():
-        if label.startswith(("gail", "airl")) and dac:
-            ratios.append(f"{label}: more than {steps / dac:.2f}x DAC's env steps to 90 % (never there in its "
-                          f"{steps} env steps, against DAC's median {dac})")
+    for ours in (m for m in OURS if m != "bc" and m in medians):
+        dac, name = medians[ours], "DAC" if ours == "dac" else f"{ours}'s"
+        for label, median in medians.items():
+            if label.startswith(ADVERSARIAL):
+                low, high = (median_of([last_below(r["curve"], 0.9) for r in groups[side]]) for side in (label, ours))
+                ratios.append(f"{label}: {median / dac:.2f}x {name} env steps to 90 % (medians over seeds, "
+                              f"{median} against {dac}); each crossed 90 % after its last evaluation below "
+                              f"(medians {low} and {high}), so the ratio lies between {low / dac:.1f}x and "
+                              f"{median / max(high, 1):.1f}x")
+        for label, steps in never.items():
+            if label.startswith(ADVERSARIAL) and ours == "dac":
+                ratios.append(f"{label}: more than {steps / dac:.2f}x DAC's env steps to 90 % (never there in its "
+                              f"{steps} env steps, against DAC's median {dac})")
     seeds = " ".join(map(str, args.seeds))
     body = (
         f"Command: `python benchmarks/bench_peers.py --seeds {seeds} --demos {args.demos} --steps {args.steps} "
@@ -300,6 +304,9 @@ def report(args: argparse.Namespace) -> None:
         f"Runs: the same without `--report-only` (`--jobs` runs at a time, one process per run, resumable; "
         f"the library's runs in `.venv-imitation`, made by `bash benchmarks/imitation/setup.sh`). "
         f"{args.demos} scripted demonstrations (noise 0.1) per seed, the same file for every method; "
+        f"`dac`: the paper's settings; `dac-catch-up`: the same with `--set agent.catch_up=true` (the updates "
+        f"the 1000 random start steps earned run when they are done, so the actor starts after about 1000 env "
+        f"steps, not 2000); "
         f"evaluations on 50 noise-free layouts (reset seeds 1,000,000 + i), the final policy then on "
         f"{args.held_out_episodes} held-out ones (3,000,000 + i). Settings of the library's methods: "
         f"`kuka` (benchmarks/imitation/kuka_<algo>.json) and `seals-hopper` (the library's tuned "
