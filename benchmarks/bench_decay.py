@@ -485,14 +485,15 @@ def speed_note(runs: dict[str, dict[int, dict[str, Any]]]) -> str:
 def other_recordings_note(by_recording: dict[str, dict[str, dict[int, dict[str, Any]]]], notes: dict[str, str],
                           main: str) -> str:
     """The variants run on another recording than the tables': per variant, its seeds' env steps to 90 % on
-    each recording it ran on (the tables' first)."""
+    each recording it ran on (the tables' first), and the revisions its runs were measured at (from their
+    records: a change of numerics, however small, gives a seed another run)."""
     others = [rec for rec in by_recording if rec != main and any(by_recording[rec].values())]
     if not others:
         return ""
-    rows, counts = [], []
+    rows, counts, records = [], [], RECORDS.rows()
     for variant in VARIANTS:
         ran = [rec for rec in (main, *others) if by_recording[rec].get(variant)]
-        if len(ran) < 2:
+        if ran in ([], [main]):   # the tables have them
             continue
         tally = []
         for rec in ran:
@@ -503,15 +504,20 @@ def other_recordings_note(by_recording: dict[str, dict[str, dict[int, dict[str, 
             rows.append([variant, rec + (" (the tables')" if rec == main else ""), ", ".join(map(str, sorted(by_seed))),
                          ", ".join("never" if x is None else str(x) for x in reached),
                          f"{np.median([np.inf if x is None else x for x in reached]):.0f}",
-                         f"{by_goal} of {len(reached)}", f"{sum(holds(by_seed[s]) for s in by_seed)} of {len(by_seed)}"])
+                         f"{by_goal} of {len(reached)}", f"{sum(holds(by_seed[s]) for s in by_seed)} of {len(by_seed)}",
+                         ", ".join(sorted({records[name]["revision"] for name in
+                                           (record_name(f"{variant}-s{s}", rec) for s in by_seed) if name in records}))
+                         or "-"])
         counts.append(f"{variant}: {', '.join(tally)}")
     described = " ".join(f"Recording {rec}: {notes[rec].removeprefix('Demonstrations: ')}" for rec in others)
     return ("\n### The same variants on another recording\n\nThe synthetic operator is seeded, its timing in "
             "realtime is not: each recording of its 20 episodes differs a little from the last. The variants run "
-            "on more than one recording, every seed on each (runs on a recording other than the tables' appear "
-            f"here only). {described}\n\n"
+            "on another recording, every seed on each, with their seeds on the tables' where they ran there too "
+            "(runs on a recording other than the tables' appear here only). *revisions*: where the runs were "
+            "measured; a seed's run changes with the code's numerics, however slightly they change. "
+            f"{described}\n\n"
             + markdown_table(["variant", "recording", "seeds", "env steps to 90 %", "median", f"by {SPEED_GOAL}",
-                              "holds"], rows)
+                              "holds", "revisions"], rows)
             + f"\n\nSeeds at 90 % by {SPEED_GOAL}, per recording: " + "; ".join(counts) + ".\n")
 
 

@@ -285,7 +285,7 @@ def report(args: argparse.Namespace) -> None:
                      hline=0.9)
     ratios = []
     for ours in (m for m in OURS if m != "bc" and m in medians):
-        dac, name = medians[ours], "DAC" if ours == "dac" else f"{ours}'s"
+        dac, name = medians[ours], "DAC's" if ours == "dac" else f"{ours}'s"
         for label, median in medians.items():
             if label.startswith(ADVERSARIAL):
                 low, high = (median_of([last_below(r["curve"], 0.9) for r in groups[side]]) for side in (label, ours))
