@@ -22,8 +22,6 @@ Counts only (env steps do not depend on the machine). Writes the section ``catch
 from __future__ import annotations
 
 import argparse
-import os
-import random
 import sys
 from pathlib import Path
 
@@ -33,7 +31,8 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT / "tools"))
-from bench_decay import SPEED_GOAL, EPISODE_SLACK, record  # noqa: E402
+from bench_decay import SPEED_GOAL, EPISODE_SLACK  # noqa: E402
+from bench_stop_rule import finished, recorded_session, train_command  # noqa: E402
 from report import markdown_table, write_section  # noqa: E402
 from run_pool import run_all  # noqa: E402
 
@@ -51,23 +50,7 @@ def run_dir(args: argparse.Namespace, variant: str, seed: int) -> Path:
 
 
 def command(args: argparse.Namespace, session: Path, variant: str, seed: int) -> list[str]:
-    out = run_dir(args, variant, seed)
-    if (out / "checkpoints" / "latest.pt").exists():
-        return [sys.executable, "-m", "dac_ros.train_cli", "--resume", str(out), "--no-progress"]
-    return [sys.executable, "-m", "dac_ros.train_cli", "--task", TASK, "--demo-source", str(session),
-            "--demos", str(args.demos), "--algo", "dac", "--seed", str(seed), *SETTINGS, *VARIANTS[variant],
-            "--run-dir", str(out), "--no-progress"]
-
-
-def finished(out: Path) -> bool:
-    from dac_ros.core.training import LoopConfig, target_held
-    from dac_ros.run_dir import Run
-
-    if not (out / "config.json").exists():
-        return False
-    run = Run(out)
-    evals, loop = run.evaluations(), LoopConfig(**run.settings()["loop"])
-    return bool(evals) and (target_held(evals, loop) or evals[-1]["env_steps"] >= loop.total_steps)
+    return train_command(run_dir(args, variant, seed), session, args.demos, seed, [*SETTINGS, *VARIANTS[variant]])
 
 
 def reach(out: Path) -> int | None:
@@ -97,11 +80,7 @@ def main() -> int:
     parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench_catch_up",
                         help="where the demonstrations and the runs are kept (resumable)")
     args = parser.parse_args()
-    args.work = args.work.resolve()
-    args.work.mkdir(parents=True, exist_ok=True)
-    os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(101, 200)))
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    session = record(args.work, args.demos)
+    session = recorded_session(args)
     pending = [(run_dir(args, v, s).name, command(args, session, v, s), run_dir(args, v, s).with_suffix(".log"))
                for s in args.seeds for v in VARIANTS if not finished(run_dir(args, v, s))]
     run_all(pending, args.jobs)

@@ -62,13 +62,18 @@ def run_dir(args: argparse.Namespace, rule: str, seed: int) -> Path:
     return args.work / f"{rule}-s{seed}"
 
 
-def command(args: argparse.Namespace, session: Path, rule: str, seed: int) -> list[str]:
-    out = run_dir(args, rule, seed)
+def train_command(out: Path, session: Path, demos: int, seed: int, flags: list[str]) -> list[str]:
+    """``dac_train`` for DAC on ``demos`` of the recording ``session`` with ``flags`` into ``out``, or resuming
+    it from its checkpoint."""
     if (out / "checkpoints" / "latest.pt").exists():
         return [sys.executable, "-m", "dac_ros.train_cli", "--resume", str(out), "--no-progress"]
     return [sys.executable, "-m", "dac_ros.train_cli", "--task", TASK, "--demo-source", str(session),
-            "--demos", str(args.demos), "--algo", "dac", "--seed", str(seed), *SETTINGS, *RULES[rule],
-            "--run-dir", str(out), "--no-progress"]
+            "--demos", str(demos), "--algo", "dac", "--seed", str(seed), *flags, "--run-dir", str(out),
+            "--no-progress"]
+
+
+def command(args: argparse.Namespace, session: Path, rule: str, seed: int) -> list[str]:
+    return train_command(run_dir(args, rule, seed), session, args.demos, seed, [*SETTINGS, *RULES[rule]])
 
 
 def finished(out: Path) -> bool:
@@ -112,6 +117,16 @@ def summarise(out: Path) -> dict[str, Any]:
             "wall_s": times[-1] - times[0], "held_out": held_out(out)["success_rate"]}
 
 
+def recorded_session(args: argparse.Namespace) -> Path:
+    """The recording of ``args.demos`` demonstrations in ``args.work`` (made there once, on a ROS domain of this
+    process's own unless ``ROS_DOMAIN_ID`` names one)."""
+    args.work = args.work.resolve()
+    args.work.mkdir(parents=True, exist_ok=True)
+    os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(101, 200)))
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return record(args.work, args.demos)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -120,11 +135,7 @@ def main() -> int:
     parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench_stop_rule",
                         help="where the demonstrations and the runs are kept (resumable)")
     args = parser.parse_args()
-    args.work = args.work.resolve()
-    args.work.mkdir(parents=True, exist_ok=True)
-    os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(101, 200)))
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    session = record(args.work, args.demos)
+    session = recorded_session(args)
     pending = [(f"{rule}-s{seed}", command(args, session, rule, seed), args.work / f"{rule}-s{seed}.log")
                for seed in args.seeds for rule in RULES if not finished(run_dir(args, rule, seed))]
     run_all(pending, args.jobs)
