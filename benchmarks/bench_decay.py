@@ -101,8 +101,10 @@ VARIANTS = {
     f"absorbing-weight-4-idle-{HESITATION}-gp-1-noise-0.2-catch-up": ([*TELEOP, "--gradient-penalty", "1", "--set",
                                                                       "agent.td3.exploration_noise=0.2", "--set",
                                                                       "agent.catch_up=true"],
-                                                                     "the teleop preset, and an update booked for "
-                                                                     "each of the 1000 random steps once they are "
+                                                                     "as the preset's row (weighted 4, idle 0.05, "
+                                                                     "gradient penalty 1, noise 0.2), and an "
+                                                                     "update booked for each of the 1000 random "
+                                                                     "steps once they are "
                                                                      "done (`agent.catch_up`): the actor's first "
                                                                      "update comes after 1000 env steps, not 2000"),
     f"absorbing-weight-4-idle-{HESITATION}-gp-1-states": ([*TELEOP, "--gradient-penalty", "1", "--set",
