@@ -31,7 +31,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT / "tools"))
-from bench_decay import SPEED_GOAL, EPISODE_SLACK  # noqa: E402
+from bench_decay import EPISODE_SLACK, SPEED_GOAL, by_goal  # noqa: E402
 from bench_stop_rule import finished, recorded_session, train_command  # noqa: E402
 from report import markdown_table, write_section  # noqa: E402
 from run_pool import run_all  # noqa: E402
@@ -59,10 +59,6 @@ def reach(out: Path) -> int | None:
     from dac_ros.run_dir import Run
 
     return first_step_reaching(Run(out).evaluations(), "success_rate", THRESHOLD)
-
-
-def by_goal(steps: list[int | None]) -> int:
-    return sum(x is not None and x <= SPEED_GOAL + EPISODE_SLACK for x in steps)
 
 
 def summary(steps: list[int | None]) -> str:

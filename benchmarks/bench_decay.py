@@ -61,6 +61,8 @@ SLOW_APPROACH = (0.1, 0.2)
 BC_START = 2000
 #: make demo's settings for teleoperated demonstrations, the base of the later variants.
 TELEOP = ["--absorbing-weight", "4", "--idle-action", str(HESITATION)]
+#: The teleop preset's settings (``--preset teleop``), spelled out as flags.
+PRESET_FLAGS = [*TELEOP, "--gradient-penalty", "1", "--set", "agent.td3.exploration_noise=0.2"]
 #: Variant name -> (dac_train flags, what it is).
 VARIANTS = {
     "paper": ([], "the paper's settings"),
@@ -94,13 +96,10 @@ VARIANTS = {
                                                    f"weighted 4, idle {HESITATION}, and the state-only discriminator "
                                                    "D(s, s'): a downward command at the floor moves nothing and "
                                                    "scores as standing still"),
-    f"absorbing-weight-4-idle-{HESITATION}-gp-1-noise-0.2": ([*TELEOP, "--gradient-penalty", "1", "--set",
-                                                             "agent.td3.exploration_noise=0.2"],
+    f"absorbing-weight-4-idle-{HESITATION}-gp-1-noise-0.2": (PRESET_FLAGS,
                                                             f"weighted 4, idle {HESITATION}, gradient penalty 1 and "
                                                             "exploration noise 0.2: the two fastest changes together (the teleop preset, `--preset teleop`)"),
-    f"absorbing-weight-4-idle-{HESITATION}-gp-1-noise-0.2-catch-up": ([*TELEOP, "--gradient-penalty", "1", "--set",
-                                                                      "agent.td3.exploration_noise=0.2", "--set",
-                                                                      "agent.catch_up=true"],
+    f"absorbing-weight-4-idle-{HESITATION}-gp-1-noise-0.2-catch-up": ([*PRESET_FLAGS, "--set", "agent.catch_up=true"],
                                                                      "as the preset's row (weighted 4, idle 0.05, "
                                                                      "gradient penalty 1, noise 0.2), and an "
                                                                      "update booked for each of the 1000 random "
@@ -450,6 +449,11 @@ def state_only_findings(failures: dict[str, dict[int, dict[str, Any]]]) -> str:
 SPEED_GOAL, EPISODE_SLACK = 4000, 50
 
 
+def by_goal(reached: list[int | None]) -> int:
+    """How many of the seeds' env steps to 90 % came by the evaluation due at ``SPEED_GOAL``."""
+    return sum(x is not None and x <= SPEED_GOAL + EPISODE_SLACK for x in reached)
+
+
 def speed_note(runs: dict[str, dict[int, dict[str, Any]]]) -> str:
     """Which variants reach 90 % soonest: per variant, the median and the slowest seed's env steps to 90 % and
     how many seeds were there by the ``SPEED_GOAL`` evaluation."""
@@ -459,12 +463,12 @@ def speed_note(runs: dict[str, dict[int, dict[str, Any]]]) -> str:
         if len(reached) < 3:
             continue
         hits = sorted(x for x in reached if x is not None)
-        by_goal = sum(x is not None and x <= SPEED_GOAL + EPISODE_SLACK for x in reached)
+        on_time = by_goal(reached)
         slowest = "never" if len(hits) < len(reached) else str(hits[-1])
         rows.append((float(np.median(hits)) if hits else float("inf"), [
             variant, str(len(reached)), f"{np.median(hits):.0f}" if hits else "never", slowest,
-            f"{by_goal} of {len(reached)}"]))
-        if by_goal == len(reached):
+            f"{on_time} of {len(reached)}"]))
+        if on_time == len(reached):
             every.append(variant)
         if len(hits) == len(reached):
             spans.append(hits[-1] - hits[0])
@@ -501,12 +505,12 @@ def other_recordings_note(by_recording: dict[str, dict[str, dict[int, dict[str, 
         for rec in ran:
             by_seed = by_recording[rec][variant]
             reached = [by_seed[s]["reach_90"] for s in sorted(by_seed)]
-            by_goal = sum(x is not None and x <= SPEED_GOAL + EPISODE_SLACK for x in reached)
-            tally.append(f"{by_goal} of {len(reached)} on {rec}")
+            on_time = by_goal(reached)
+            tally.append(f"{on_time} of {len(reached)} on {rec}")
             rows.append([variant, rec + (" (the tables')" if rec == main else ""), ", ".join(map(str, sorted(by_seed))),
                          ", ".join("never" if x is None else str(x) for x in reached),
                          f"{np.median([np.inf if x is None else x for x in reached]):.0f}",
-                         f"{by_goal} of {len(reached)}", f"{sum(holds(by_seed[s]) for s in by_seed)} of {len(by_seed)}",
+                         f"{on_time} of {len(reached)}", f"{sum(holds(by_seed[s]) for s in by_seed)} of {len(by_seed)}",
                          ", ".join(sorted({records[name]["revision"] for name in
                                            (record_name(f"{variant}-s{s}", rec) for s in by_seed) if name in records}))
                          or "-"])
