@@ -61,7 +61,7 @@ SLOW_APPROACH = (0.1, 0.2)
 BC_START = 2000
 #: make demo's settings for teleoperated demonstrations, the base of the later variants.
 TELEOP = ["--absorbing-weight", "4", "--idle-action", str(HESITATION)]
-#: The teleop preset's settings (``--preset teleop``), spelled out as flags.
+#: The teleop preset's settings (``--preset teleop``) before catch_up joined it, spelled out as flags.
 PRESET_FLAGS = [*TELEOP, "--gradient-penalty", "1", "--set", "agent.td3.exploration_noise=0.2"]
 #: Variant name -> (dac_train flags, what it is).
 VARIANTS = {
@@ -98,14 +98,15 @@ VARIANTS = {
                                                    "scores as standing still"),
     f"absorbing-weight-4-idle-{HESITATION}-gp-1-noise-0.2": (PRESET_FLAGS,
                                                             f"weighted 4, idle {HESITATION}, gradient penalty 1 and "
-                                                            "exploration noise 0.2: the two fastest changes together (the teleop preset, `--preset teleop`)"),
+                                                            "exploration noise 0.2: the two fastest changes together (the preset until catch_up joined it)"),
     f"absorbing-weight-4-idle-{HESITATION}-gp-1-noise-0.2-catch-up": ([*PRESET_FLAGS, "--set", "agent.catch_up=true"],
-                                                                     "as the preset's row (weighted 4, idle 0.05, "
+                                                                     "as the gp-1-noise-0.2 row (weighted 4, idle 0.05, "
                                                                      "gradient penalty 1, noise 0.2), and an "
                                                                      "update booked for each of the 1000 random "
                                                                      "steps once they are "
                                                                      "done (`agent.catch_up`): the actor's first "
-                                                                     "update comes after 1000 env steps, not 2000"),
+                                                                     "update comes after 1000 env steps, not 2000 "
+                                                                     "(the teleop preset, `--preset teleop`)"),
     f"absorbing-weight-4-idle-{HESITATION}-gp-1-states": ([*TELEOP, "--gradient-penalty", "1", "--set",
                                                           "agent.discriminator.inputs=states"],
                                                          f"weighted 4, idle {HESITATION}, gradient penalty 1 and the "

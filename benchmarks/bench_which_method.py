@@ -208,14 +208,26 @@ def run_flags(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> 
 def run_settings(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> dict[str, Any]:
     """What defines a run's result: a record made with other settings is not this run."""
     source, count, sub, method, seed = run
+    flags = run_flags(args, run)
     settings = {"task": args.task, "source": source, "count": count, "subsampling": sub, "method": method,
-                "seed": seed, "budget": budget(args, method), "flags": run_flags(args, run), "recorded": args.record,
-                "validation_episodes": args.validation_episodes, "held_out_episodes": args.held_out_episodes}
+                "seed": seed, "budget": budget(args, method), "flags": flags, "recorded": args.record,
+                "validation_episodes": args.validation_episodes, "held_out_episodes": args.held_out_episodes,
+                **preset_settings(flags)}
     if method in LIBRARY:   # no checkpoint is chosen: its final policy is tested
         settings.pop("validation_episodes")
         settings.update(settings_tag=LIBRARY[method].settings, eval_every=library_eval_every(args, method),
                         demonstration_steps=LIBRARY_STEPS)
     return settings
+
+
+def preset_settings(flags: list[str]) -> dict[str, Any]:
+    """What ``--preset NAME`` among ``flags`` sets (``dac_ros.core.config.PRESETS``), as ``{"preset": ...}``:
+    a preset's name alone would keep a record standing after the preset changed."""
+    if "--preset" not in flags:
+        return {}
+    from dac_ros.core.config import PRESETS
+
+    return {"preset": PRESETS[flags[flags.index("--preset") + 1]]}
 
 
 def records(args: argparse.Namespace) -> RunRecords:

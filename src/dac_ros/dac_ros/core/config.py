@@ -213,14 +213,15 @@ def variant(name: str, base: AgentConfig | None = None) -> AgentConfig:
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "teleop": {"expert_absorbing_weight": 4.0, "idle_action": 0.05, "discriminator.gradient_penalty": 1.0,
-               "td3.exploration_noise": 0.2},
+               "td3.exploration_noise": 0.2, "catch_up": True},
 }
 PRESET_HELP: dict[str, str] = {
     "paper": "the paper's settings",
     "teleop": "for demonstrations by people (teleoperation, synthetic_teleop): the demonstrations' absorbing "
               "transitions weighted 4, steps with no action component above 0.05 dropped as idle, gradient "
-              "penalty 1 (paper: 10), exploration noise 0.2 (TD3: 0.1); keeps DAC from learning to linger "
-              "near the goal as slow demonstrations do (benchmark report, late decay)",
+              "penalty 1 (paper: 10), exploration noise 0.2 (TD3: 0.1), the random start's updates caught up "
+              "(catch_up); keeps DAC from learning to linger near the goal as slow demonstrations do "
+              "(benchmark report, late decay) and reaches 90 % sooner (benchmark report, catch_up)",
 }
 
 

@@ -1,0 +1,39 @@
+"""bench_which_method's records stand only for the settings they were made with: a run with a preset is
+recorded with what the preset sets, so a record made before the preset changed is measured again."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
+sys.path.insert(0, str(BENCHMARKS))
+import bench_which_method  # noqa: E402
+from run_records import RunRecords  # noqa: E402
+
+
+def args():
+    return argparse.Namespace(task="KukaReach-v0", steps=10_000, bc_steps=5000, adversarial_steps=300_000,
+                              adversarial_eval_every=10_000, record=20, validation_episodes=50, held_out_episodes=100)
+
+
+def test_a_teleop_run_is_recorded_with_what_its_preset_sets():
+    from dac_ros.core.config import PRESETS
+
+    settings = bench_which_method.run_settings(args(), ("novice", 20, 1, "dac", 0))
+    assert settings["flags"] == ["--preset", "teleop"]
+    assert settings["preset"] == PRESETS["teleop"]
+    assert "preset" not in bench_which_method.run_settings(args(), ("scripted", 20, 1, "dac", 0))
+    assert "preset" not in bench_which_method.run_settings(args(), ("novice", 20, 1, "bc", 0))
+
+
+def test_a_record_made_before_the_preset_changed_is_not_this_run(tmp_path, monkeypatch):
+    from dac_ros.core import config
+
+    run = ("novice", 20, 1, "dac", 0)
+    records = RunRecords("which_method_kukareach", root=tmp_path)
+    records.save(bench_which_method.run_name(run), bench_which_method.run_settings(args(), run), {"reach_90": 3000},
+                 revision="abc", machine="here", measured="2026-01-01")
+    assert records.load(bench_which_method.run_name(run), bench_which_method.run_settings(args(), run)) is not None
+    monkeypatch.setitem(config.PRESETS, "teleop", {**config.PRESETS["teleop"], "catch_up": False})
+    assert records.load(bench_which_method.run_name(run), bench_which_method.run_settings(args(), run)) is None
