@@ -5,8 +5,8 @@ without ``agent.catch_up``, seed by seed, side by side.
 
 1. Records 20 Kuka-Reach demonstrations with the synthetic operator (novice preset) through the
    real nodes, once, as ``make demo`` does (``bench_decay.record``), into ``<work>/demos``.
-2. Trains DAC on them with ``dac_train --preset teleop``, and the same with
-   ``--set agent.catch_up=true``, one process per run, ``--jobs`` at a time (resumable: a
+2. Trains DAC on them with ``dac_train --preset teleop`` (``catch_up`` in it), and the same with
+   ``--set agent.catch_up=false``, one process per run, ``--jobs`` at a time (resumable: a
    finished run is kept). 30 noise-free evaluation layouts every 500 env steps; each run stops
    at its first evaluation at 0.9 or more (``--stop-at-success 0.9 --stop-patience 1``), its
    env steps to 90 %. Neither the stop nor ``--eval-give-up`` (an evaluation ends once 0.9 is
@@ -37,8 +37,8 @@ from report import markdown_table, write_section  # noqa: E402
 from run_pool import run_all  # noqa: E402
 
 TASK = "KukaReach-v0"
-#: Variant name -> its dac_train flags on top of SETTINGS.
-VARIANTS = {"teleop": [], "teleop, catch_up": ["--set", "agent.catch_up=true"]}
+#: Variant name -> its dac_train flags on top of SETTINGS (the teleop preset, catch_up in it).
+VARIANTS = {"no-catch_up": ["--set", "agent.catch_up=false"], "teleop": []}
 THRESHOLD = 0.9
 SETTINGS = ["--preset", "teleop", "--steps", "10000", "--eval-every", "500", "--dense-eval-until", "0",
             "--eval-episodes", "30", "--stop-at-success", str(THRESHOLD), "--stop-patience", "1", "--eval-give-up",
@@ -46,7 +46,7 @@ SETTINGS = ["--preset", "teleop", "--steps", "10000", "--eval-every", "500", "--
 
 
 def run_dir(args: argparse.Namespace, variant: str, seed: int) -> Path:
-    return args.work / f"{variant.replace(', ', '-')}-s{seed}"
+    return args.work / f"{variant}-s{seed}"
 
 
 def command(args: argparse.Namespace, session: Path, variant: str, seed: int) -> list[str]:
@@ -82,7 +82,7 @@ def main() -> int:
     run_all(pending, args.jobs)
 
     steps: dict[str, list[int | None]] = {v: [reach(run_dir(args, v, s)) for s in args.seeds] for v in VARIANTS}
-    base, fast = steps["teleop"], steps["teleop, catch_up"]
+    base, fast = steps["no-catch_up"], steps["teleop"]
     saved = [b - f for b, f in zip(base, fast) if b is not None and f is not None]
     fmt = lambda x: "never" if x is None else str(x)  # noqa: E731
     rows = [[str(s), fmt(b), fmt(f), "-" if b is None or f is None else f"{b - f:+d}"]
@@ -95,18 +95,18 @@ def main() -> int:
     body = (
         f"Command: `python benchmarks/bench_catch_up.py --seeds {' '.join(map(str, args.seeds))}` (one `dac_train` "
         f"process per run, `--jobs` at a time). {args.demos} novice demonstrations recorded once through the nodes "
-        "(a recording of this benchmark's own); DAC in-process with `--preset teleop`, and the same with "
-        "`--set agent.catch_up=true`: when the 1000 random steps are done, the updates they earned run at once, "
+        "(a recording of this benchmark's own); DAC in-process with `--preset teleop` (catch_up in it), and the "
+        "same with `--set agent.catch_up=false`. With catch_up, when the 1000 random steps are done, the updates they earned run at once, "
         "so the actor's first update (after 1000 critic updates) comes after about 1000 env steps instead of "
         "2000. 30 noise-free layouts every 500 env steps; each run stops at its first evaluation at 0.9 or more, "
         f"which the table gives (the evaluation due at {SPEED_GOAL} runs at the first episode end after it, up to "
         f"{EPISODE_SLACK} env steps later). The stop changes nothing before it: a run is the run without it up to "
         "there.\n\n"
-        + markdown_table(["seed", "env steps to 90 %", "with catch_up", "sooner by"], rows)
+        + markdown_table(["seed", "without catch_up", "the teleop preset (catch_up)", "sooner by"], rows)
         + "\n\n" + findings + "\n")
     write_section("catch_up", "Teleoperated demonstrations: the random start's updates at once (catch_up)", body,
                   {"seeds": args.seeds, "steps": steps},
-                  headline=f"to 90 %: teleop {summary(base)}; with catch_up {summary(fast)}")
+                  headline=f"to 90 %: without catch_up {summary(base)}; the teleop preset (catch_up) {summary(fast)}")
     print(body)
     return 0
 
