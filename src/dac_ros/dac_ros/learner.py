@@ -54,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from dac_ros.core.config import PRESETS, VARIANTS
+from dac_ros.core.config import PRESETS, VARIANTS, preset_values
 from dac_ros.core.device import THREADS_HELP
 from dac_ros.core.evaluation import EvalResult, cannot_reach, repeat_if_unchanged, version_field
 from dac_ros.core.training import (LoopConfig, confirmation_due, confirming, first_eval_seed, give_up_below,
@@ -554,8 +554,8 @@ class LearnerSettings:
     seed: int = documented(0, "Seed of the agent and of the training episodes.")
     preset: str = documented("paper", "Named agent settings for a kind of demonstrations, as the defaults of the "
                                       "agent.* parameters (those given still apply): paper = the paper's; teleop = "
-                                      "for demonstrations by people (absorbing weight 4, idle action 0.05, "
-                                      "gradient penalty 1, exploration noise 0.2; see dac_train --preset).",
+                                      f"for demonstrations by people ({preset_values('teleop')}; see dac_train "
+                                      "--preset).",
                              one_of(*PRESETS))
     run_dir: str = documented("runs/dac_learner", "Run directory (config, metrics, checkpoints, curve); resumed if "
                                                   "it holds a checkpoint.", non_empty)

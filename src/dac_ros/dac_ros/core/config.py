@@ -9,6 +9,7 @@ discriminator, TD3 on the environment reward, behavioural cloning) are chosen by
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -223,6 +224,11 @@ PRESET_HELP: dict[str, str] = {
               "(catch_up); keeps DAC from learning to linger near the goal as slow demonstrations do "
               "(benchmark report, late decay) and reaches 90 % sooner (benchmark report, catch_up)",
 }
+
+
+def preset_values(name: str) -> str:
+    """What preset ``name`` sets, as its ``agent.*`` parameters: ``agent.catch_up=true, ...``."""
+    return ", ".join(f"agent.{k}={json.dumps(v)}" for k, v in PRESETS[name].items())
 
 
 def with_settings(config: Any, values: dict[str, Any]) -> Any:
