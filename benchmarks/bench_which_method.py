@@ -115,6 +115,8 @@ LIBRARY = {"imitation-airl": Library("airl", "kuka"), "imitation-gail": Library(
 #: How often the project's BC is evaluated on Kuka-Reach (``dac_train``: every 250 gradient steps up to 5000),
 #: the library's BC with it.
 BC_EVAL_EVERY = 250
+#: The seeds of every cell.
+SEEDS = (0, 1, 2)
 #: Subsampling strides of every plan: every step, and the paper's MuJoCo setting.
 SUBSAMPLING = (1, 20)
 #: What ``dac_train`` says when subsampling leaves no demonstration step (``expert_transitions``).
@@ -175,11 +177,12 @@ def cells(args: argparse.Namespace) -> list[tuple[str, int, int]]:
 
 
 def whole_plan(args: argparse.Namespace) -> argparse.Namespace:
-    """``args`` with the task's whole plan of cells, and any cell ``args`` asks for besides."""
+    """``args`` with the task's whole plan of cells and seeds, and any cell or seed ``args`` asks for besides."""
     plan = PLANS[args.task]
     return argparse.Namespace(**{**vars(args), "sources": [s for s in SOURCES if s in {*plan.sources, *args.sources}],
                                  "counts": sorted({*plan.counts, *args.counts}),
-                                 "subsampling": sorted({*SUBSAMPLING, *args.subsampling})})
+                                 "subsampling": sorted({*SUBSAMPLING, *args.subsampling}),
+                                 "seeds": sorted({*SEEDS, *args.seeds})})
 
 
 def planned(args: argparse.Namespace) -> list[tuple[str, int, int, str, int]]:
@@ -567,7 +570,7 @@ def report(args: argparse.Namespace) -> None:
     from dac_ros.plotting import plot_seed_curves
 
     rows, results, missing, curves, carried, grid = [], {}, [], {}, {}, []
-    args = whole_plan(args)   # the section covers every cell, whichever cells this command trained
+    args = whole_plan(args)   # the section covers every cell and seed, whichever this command trained
     usable = {source: successful_recorded(args, source) for source in args.sources}
     for cell in cells(args):
         source, count, sub = cell
@@ -673,7 +676,7 @@ def main() -> int:
     parser.add_argument("--sources", nargs="+", choices=SOURCES, help="default: the task's plan")
     parser.add_argument("--counts", type=int, nargs="+", help="demonstrations per run; default: the task's plan")
     parser.add_argument("--subsampling", type=int, nargs="+", default=list(SUBSAMPLING))
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
     parser.add_argument("--steps", type=int, help="DAC's env steps; default: the task's plan")
     parser.add_argument("--bc-steps", type=int, default=5_000, help="BC's gradient steps")
     parser.add_argument("--methods", nargs="+", choices=[*METHODS, *LIBRARY], default=list(METHODS),

@@ -37,3 +37,12 @@ def test_a_record_made_before_the_preset_changed_is_not_this_run(tmp_path, monke
     assert records.load(bench_which_method.run_name(run), bench_which_method.run_settings(args(), run)) is not None
     monkeypatch.setitem(config.PRESETS, "teleop", {**config.PRESETS["teleop"], "catch_up": False})
     assert records.load(bench_which_method.run_name(run), bench_which_method.run_settings(args(), run)) is None
+
+
+def test_the_report_covers_every_cell_and_seed_whichever_runs_a_command_made():
+    asked = argparse.Namespace(**vars(args()), sources=["novice"], counts=[4], subsampling=[20], seeds=[1])
+    whole = bench_which_method.whole_plan(asked)
+    assert whole.seeds == [0, 1, 2]
+    assert whole.sources == list(bench_which_method.PLANS["KukaReach-v0"].sources)
+    assert (whole.counts, whole.subsampling) == ([1, 4, 20], [1, 20])
+    assert bench_which_method.whole_plan(argparse.Namespace(**{**vars(asked), "seeds": [3]})).seeds == [0, 1, 2, 3]
