@@ -46,3 +46,18 @@ def test_the_report_covers_every_cell_and_seed_whichever_runs_a_command_made():
     assert whole.sources == list(bench_which_method.PLANS["KukaReach-v0"].sources)
     assert (whole.counts, whole.subsampling) == ([1, 4, 20], [1, 20])
     assert bench_which_method.whole_plan(argparse.Namespace(**{**vars(asked), "seeds": [3]})).seeds == [0, 1, 2, 3]
+
+
+def test_a_run_holds_when_its_last_evaluation_is_within_5_points_of_its_best():
+    def run(reach, xs, ys):
+        return {"reach_90": reach, "curve": [xs, ys], "best": max(ys), "final": ys[-1]}
+
+    runs = [run(2000, [1000, 2000, 3000, 4000], [0.2, 0.92, 0.80, 0.96]),   # dips, ends within 5 points
+            run(1000, [1000, 2000, 3000], [0.98, 1.0, 0.90]),               # ends 10 points below its best
+            run(None, [1000, 2000], [0.1, 0.5])]                           # never got there: not counted
+    assert bench_which_method.after_reaching(runs[0]) == [0.92, 0.80, 0.96]
+    assert bench_which_method.after_reaching(runs[2]) == []
+    text = bench_which_method.holding(runs, "90 %")
+    assert text.startswith("Of DAC's 2 runs at 90 %, 1 end within 5 points of their best evaluation")
+    assert "a median 0.85 (the lowest of all 0.80)" in text
+    assert bench_which_method.holding(runs[2:], "90 %") == ""
