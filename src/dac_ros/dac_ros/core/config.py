@@ -110,7 +110,7 @@ class AgentConfig:
                                        "with td3.actor_warmup_updates the actor's first update waits a further "
                                        "that many env steps. From teleoperated Kuka-Reach demonstrations it "
                                        "reached 90 % a median 536 env steps sooner, every seed of 20 by 4000 "
-                                       "(benchmark report, catch_up)")
+                                       "(benchmark report, catch_up); on in the teleop preset")
     bc_pretrain_steps: int = documented(0, "behavioural-cloning steps of the actor on the demonstrations before the "
                                            "first env step (minibatches of td3.batch_size, Adam at td3.actor_lr); the "
                                            "actor then explores with its own actions plus noise from the start, not "
