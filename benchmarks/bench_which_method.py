@@ -496,7 +496,9 @@ def which_method_when(grid: list[Cell], pct: str) -> str:
          "the robot or its simulator" + (f", and {never} of its runs did not get there within their budget"
                                          if never else "")
          + "; BC needs no env step, and its gradient steps take seconds. " if steps else ""),
-        holding([r for c in grid for r in c.dac], pct),
+        "".join(holding([r for c in grid if (c.source == "scripted") == scripted for r in c.dac], pct, label)
+                for scripted, label in ((False, "from teleoperated demonstrations"),
+                                        (True, "from scripted demonstrations"))),
         (f"BC's best evaluation during training is a median {drop:.2f} above its last"
          + (": it falls as it trains on" if drop >= 0.05 else "")
          + "; the checkpoint deployed is whichever of the best and the latest does better on the validation "
@@ -515,15 +517,16 @@ def after_reaching(run: dict[str, Any]) -> list[float]:
     return [] if run.get("reach_90") is None else [y for x, y in zip(xs, ys) if x >= run["reach_90"]]
 
 
-def holding(runs: list[dict[str, Any]], pct: str) -> str:
+def holding(runs: list[dict[str, Any]], pct: str, which: str = "") -> str:
     """Whether the runs that got to the threshold stay there: their last evaluation against their best, and the
-    lowest evaluation after the first at the threshold."""
+    lowest evaluation after the first at the threshold. ``which``: the runs' kind, as the sentence names it."""
     reached = [r for r in runs if after_reaching(r)]
     if not reached:
         return ""
     held = sum(r["final"] >= r["best"] - HOLD_MARGIN for r in reached)
     lowest = [min(after_reaching(r)) for r in reached]
-    return (f"Of DAC's {len(reached)} runs at {pct}, {held} end within {HOLD_MARGIN * 100:.0f} points of their best "
+    return (f"Of DAC's {len(reached)} runs at {pct}{f' {which}' if which else ''}, {held} end within "
+            f"{HOLD_MARGIN * 100:.0f} points of their best "
             f"evaluation; after their first evaluation at {pct}, their lowest is a median {np.median(lowest):.2f} "
             f"(the lowest of all {min(lowest):.2f}). ")
 

@@ -58,6 +58,7 @@ def test_a_run_holds_when_its_last_evaluation_is_within_5_points_of_its_best():
     assert bench_which_method.after_reaching(runs[0]) == [0.92, 0.80, 0.96]
     assert bench_which_method.after_reaching(runs[2]) == []
     text = bench_which_method.holding(runs, "90 %")
+    assert bench_which_method.holding(runs, "90 %", "from people").startswith("Of DAC's 2 runs at 90 % from people, 1 end")
     assert text.startswith("Of DAC's 2 runs at 90 %, 1 end within 5 points of their best evaluation")
     assert "a median 0.85 (the lowest of all 0.80)" in text
     assert bench_which_method.holding(runs[2:], "90 %") == ""
