@@ -205,7 +205,12 @@ def run_flags(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> 
     plan = PLANS[args.task]
     if method in LIBRARY:
         return []
-    return [*plan.flags, *(plan.teleop_flags if method == "dac" and source != "scripted" else ())]
+    return [*plan.flags, *(plan.teleop_flags if method == "dac" and teleoperated(source) else ())]
+
+
+def teleoperated(source: str) -> bool:
+    """Whether a source's demonstrations come from people (DAC learns from them with the plan's teleop flags)."""
+    return source != "scripted"
 
 
 def run_settings(args: argparse.Namespace, run: tuple[str, int, int, str, int]) -> dict[str, Any]:
@@ -496,9 +501,9 @@ def which_method_when(grid: list[Cell], pct: str) -> str:
          "the robot or its simulator" + (f", and {never} of its runs did not get there within their budget"
                                          if never else "")
          + "; BC needs no env step, and its gradient steps take seconds. " if steps else ""),
-        "".join(holding([r for c in grid if (c.source == "scripted") == scripted for r in c.dac], pct, label)
-                for scripted, label in ((False, "from teleoperated demonstrations"),
-                                        (True, "from scripted demonstrations"))),
+        "".join(holding([r for c in grid if teleoperated(c.source) == people for r in c.dac], pct, label)
+                for people, label in ((True, "from teleoperated demonstrations"),
+                                      (False, "from scripted demonstrations"))),
         (f"BC's best evaluation during training is a median {drop:.2f} above its last"
          + (": it falls as it trains on" if drop >= 0.05 else "")
          + "; the checkpoint deployed is whichever of the best and the latest does better on the validation "
@@ -520,11 +525,11 @@ def after_reaching(run: dict[str, Any]) -> list[float]:
 def holding(runs: list[dict[str, Any]], pct: str, which: str = "") -> str:
     """Whether the runs that got to the threshold stay there: their last evaluation against their best, and the
     lowest evaluation after the first at the threshold. ``which``: the runs' kind, as the sentence names it."""
-    reached = [r for r in runs if after_reaching(r)]
+    reached = [(r, after) for r in runs if (after := after_reaching(r))]
     if not reached:
         return ""
-    held = sum(r["final"] >= r["best"] - HOLD_MARGIN for r in reached)
-    lowest = [min(after_reaching(r)) for r in reached]
+    held = sum(r["final"] >= r["best"] - HOLD_MARGIN for r, _ in reached)
+    lowest = [min(after) for _, after in reached]
     return (f"Of DAC's {len(reached)} runs at {pct}{f' {which}' if which else ''}, {held} end within "
             f"{HOLD_MARGIN * 100:.0f} points of their best "
             f"evaluation; after their first evaluation at {pct}, their lowest is a median {np.median(lowest):.2f} "
