@@ -80,6 +80,7 @@ from .episode_goal import describe, goal_message
 from .env import KukaBlockEnv
 from .layout import BLOCK_COLOURS, TASKS
 from .scene import JOINT_NAMES
+from .teardown import close_ros
 
 MODES = ("lockstep", "realtime")
 RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
@@ -361,8 +362,7 @@ def main(args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        close_ros(node, status=status)
     return status
 
 

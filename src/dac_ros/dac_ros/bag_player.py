@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib
 import signal
 
+from dac_kuka_sim.teardown import close_ros
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
@@ -156,6 +157,4 @@ def play(plan: Plan, options: PlayOptions) -> int:
         signal.signal(signal.SIGTERM, previous)
         if executor is not None:
             executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        context.try_shutdown()
+        close_ros(node, context)

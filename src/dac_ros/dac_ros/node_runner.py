@@ -22,6 +22,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from dac_kuka_sim.teardown import close_ros
+
 from dac_ros.exits import USER_ERRORS, StopRequest, report
 
 N = TypeVar("N", bound=Node)
@@ -79,8 +81,7 @@ def run_node(make_node: Callable[[], N], args: list[str] | None = None,
             if on_exit is not None:
                 on_exit(node)
         finally:
-            node.destroy_node()
-            rclpy.try_shutdown()
+            close_ros(node, status=status)
     sys.exit(status)
 
 
