@@ -199,6 +199,16 @@ def chosen_settings(args: argparse.Namespace, algo: str) -> str | None:
     return max(SETTINGS, key=lambda tag: sum(runs[tag]["curve"][1]) / len(runs[tag]["curve"][1]))
 
 
+#: The seeds the report covers, whichever seeds a command runs (so a one-seed command adds its runs
+#: to the section instead of rewriting it with that seed alone).
+SEEDS = (0, 1, 2, 3, 4)
+
+
+def every_seed(args: argparse.Namespace) -> argparse.Namespace:
+    """``args`` with the report's seeds, and any seed ``args`` asks for besides."""
+    return argparse.Namespace(**{**vars(args), "seeds": sorted({*SEEDS, *args.seeds})})
+
+
 def planned(args: argparse.Namespace) -> list[tuple[str, int, str]]:
     """Every run of the benchmark as (method, seed, settings tag); later seeds of the library's
     methods appear once the tuning seed has chosen their settings."""
@@ -250,6 +260,7 @@ def median_of(xs: list[int]) -> int:
 def report(args: argparse.Namespace) -> None:
     from dac_ros.plotting import plot_seed_curves
 
+    args = every_seed(args)
     groups: dict[str, list[dict[str, Any]]] = {}
     missing, carried, records = [], {}, RunRecords("peers")
     for method, seed, tag in planned(args):
@@ -346,7 +357,7 @@ def main() -> int:
         i = sys.argv.index("--held-out-of")
         return train_then_test(Path(sys.argv[i + 1]), sys.argv[sys.argv.index("--") + 1:], int(sys.argv[i + 2]))
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
     parser.add_argument("--demos", type=int, default=20)
     parser.add_argument("--steps", type=int, default=10_000, help="DAC's env steps")
     parser.add_argument("--bc-steps", type=int, default=5_000, help="BC's gradient steps")

@@ -1,4 +1,4 @@
-"""bench_peers' bracket on the ratio of env steps to 90 %: each method crossed the threshold after its last
+"""bench_peers' report: the seeds it covers, and its bracket on the ratio of env steps to 90 %: each method crossed the threshold after its last
 evaluation below it and at its first at or above, so the ratio lies between the two bounds."""
 from __future__ import annotations
 
@@ -25,3 +25,10 @@ def test_a_run_at_the_threshold_from_its_first_evaluation_crossed_after_step_zer
 def test_the_median_of_an_odd_and_an_even_count_is_the_upper_middle():
     assert bench_peers.median_of([3, 1, 2]) == 2
     assert bench_peers.median_of([4, 1, 3, 2]) == 3
+
+
+def test_the_report_covers_every_seed_whichever_a_command_ran():
+    import argparse
+
+    assert bench_peers.every_seed(argparse.Namespace(seeds=[4], demos=20)).seeds == [0, 1, 2, 3, 4]
+    assert bench_peers.every_seed(argparse.Namespace(seeds=[7], demos=20)).seeds == [0, 1, 2, 3, 4, 7]
