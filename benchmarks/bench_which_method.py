@@ -530,6 +530,11 @@ def holding(runs: list[dict[str, Any]], pct: str, which: str = "") -> str:
         return ""
     held = sum(r["final"] >= r["best"] - HOLD_MARGIN for r, _ in reached)
     lowest = [min(after) for _, after in reached]
+    if len(reached) == 1:
+        margin = f"{HOLD_MARGIN * 100:.0f} points"
+        return (f"DAC's one run at {pct}{f' {which}' if which else ''} ends "
+                f"{f'within {margin} of' if held else f'more than {margin} below'} its best evaluation; after "
+                f"its first evaluation at {pct}, its lowest is {lowest[0]:.2f}. ")
     return (f"Of DAC's {len(reached)} runs at {pct}{f' {which}' if which else ''}, {held} end within "
             f"{HOLD_MARGIN * 100:.0f} points of their best "
             f"evaluation; after their first evaluation at {pct}, their lowest is a median {np.median(lowest):.2f} "

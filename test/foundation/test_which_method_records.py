@@ -62,3 +62,7 @@ def test_a_run_holds_when_its_last_evaluation_is_within_5_points_of_its_best():
     assert text.startswith("Of DAC's 2 runs at 90 %, 1 end within 5 points of their best evaluation")
     assert "a median 0.85 (the lowest of all 0.80)" in text
     assert bench_which_method.holding(runs[2:], "90 %") == ""
+    one = bench_which_method.holding(runs[1:], "80 %", "from scripted ones")
+    assert one.startswith("DAC's one run at 80 % from scripted ones ends more than 5 points below")
+    assert "its lowest is 0.90" in one
+    assert "ends within 5 points" in bench_which_method.holding(runs[:1], "90 %")
