@@ -26,6 +26,12 @@ Runs, one process each, resumable (the same command continues an interrupted one
   ``allow_variable_horizon=True`` (Kuka episodes end when the block is reached), which the
   library warns biases them: GAIL's reward ``-log(1 - D)`` is positive everywhere, a survival
   bonus that pays for not finishing, the bias the DAC paper's absorbing states remove.
+* ``<algo>`` with ``<settings>-each-round``: where a library method's chosen settings reached
+  90 % on every seed, the same runs again, evaluated after every PPO round and stopped at their
+  first evaluation at 90 % (``run_imitation.py --stop-at 0.9``), so where each crossed is known to
+  within one round, not one ``--adversarial-eval-every``. An uninterrupted run repeats the
+  coarser one's training step for step (the evaluations draw on none of its random streams);
+  the report counts the evaluations both made that agree.
 
 The figure a user would deploy by: each run's final policy on 100 held-out layouts (reset seeds
 3,000,000 + i, used by no run for anything else).
@@ -66,6 +72,7 @@ ADVERSARIAL = ("airl", "gail")   # the library's methods, each with both setting
 OURS = {"dac": ["--algo", "dac"], "dac-catch-up": ["--algo", "dac", "--set", "agent.catch_up=true"],
         "bc": ["--algo", "bc"]}
 METHODS = (*ADVERSARIAL, *OURS)
+EACH_ROUND = "-each-round"   # a settings tag's suffix: evaluated every PPO round, stopped at 90 %
 PLOT = HERE / "plots" / "peers_kukareach.png"
 
 
@@ -119,12 +126,32 @@ def budget(args: argparse.Namespace, method: str) -> int:
     return args.bc_steps if method == "bc" else args.steps if method in OURS else args.adversarial_steps
 
 
+def settings_file(method: str, tag: str) -> Path:
+    return SETTINGS[tag.removesuffix(EACH_ROUND)](method)
+
+
+def eval_every(args: argparse.Namespace, method: str, tag: str) -> int:
+    """A library run's env steps between evaluations: ``--adversarial-eval-every``, or its
+    settings' PPO round (the rollout batch of every environment) for an each-round run."""
+    if tag.endswith(EACH_ROUND):
+        return int(json.loads(settings_file(method, tag).read_text())["rl"]["batch_size"])
+    return args.adversarial_eval_every
+
+
+def label_of(method: str, tag: str) -> str:
+    if not tag:
+        return method
+    if tag.endswith(EACH_ROUND):
+        return f"{method} ({tag.removesuffix(EACH_ROUND)} settings, evaluated each round)"
+    return f"{method} ({tag} settings)"
+
+
 def run_settings(args: argparse.Namespace, method: str, seed: int, tag: str) -> dict[str, Any]:
     """What defines a run: a record of it stands for the run only while these are the same."""
     settings = {"task": TASK, "method": method, "seed": seed, "tag": tag, "demos": args.demos,
                 "budget": budget(args, method), "held_out_episodes": args.held_out_episodes}
     if method not in OURS:
-        settings["eval_every"] = args.adversarial_eval_every
+        settings["eval_every"] = eval_every(args, method, tag)
     return settings
 
 
@@ -146,7 +173,8 @@ def summary(args: argparse.Namespace, method: str, seed: int, tag: str) -> dict[
             "final": evals[-1]["success_rate"], "last_x": int(evals[-1]["x"]),
             "held_out": None if test is None else test["success_rate"],
             "curve": ([e["x"] for e in evals], [e["success_rate"] for e in evals]),
-            "complete": evals[-1]["x"] >= budget(args, method) and test is not None}
+            "complete": test is not None and (evals[-1]["x"] >= budget(args, method) or (
+                tag.endswith(EACH_ROUND) and evals[-1]["success_rate"] >= 0.9))}
 
 
 def complete(args: argparse.Namespace, method: str, seed: int, tag: str = "") -> bool:
@@ -166,13 +194,12 @@ def command(args: argparse.Namespace, method: str, seed: int, tag: str) -> list[
                      "--no-progress"]
         return [sys.executable, str(Path(__file__).resolve()), "--held-out-of", str(path),
                 str(args.held_out_episodes), "--", *train]
-    settings = SETTINGS[tag](method)
     return [str(IMITATION_PYTHON), str(HERE / "imitation" / "run_imitation.py"), "--task", TASK, "--algo", method,
             "--seed", str(seed), "--steps", str(args.adversarial_steps), "--demos", str(args.demos),
-            "--subsampling", "1", "--eval-every", str(args.adversarial_eval_every), "--eval-episodes", "50",
+            "--subsampling", "1", "--eval-every", str(eval_every(args, method, tag)), "--eval-episodes", "50",
             "--checkpoint-every", str(args.adversarial_eval_every), "--demo-file", demos, "--tag", tag,
             "--held-out-episodes", str(args.held_out_episodes), "--runs", str(args.work),
-            "--settings", str(settings)]
+            "--settings", str(settings_file(method, tag)), *(["--stop-at", "0.9"] if tag.endswith(EACH_ROUND) else [])]
 
 
 def train_then_test(path: Path, train: list[str], episodes: int) -> int:
@@ -209,14 +236,22 @@ def every_seed(args: argparse.Namespace) -> argparse.Namespace:
     return argparse.Namespace(**{**vars(args), "seeds": sorted({*SEEDS, *args.seeds})})
 
 
+def reached_on_every_seed(args: argparse.Namespace, algo: str, tag: str) -> bool:
+    runs = [summary(args, algo, s, tag) for s in args.seeds]
+    return all(r is not None and r["complete"] and r["reach_90"] is not None for r in runs)
+
+
 def planned(args: argparse.Namespace) -> list[tuple[str, int, str]]:
     """Every run of the benchmark as (method, seed, settings tag); later seeds of the library's
-    methods appear once the tuning seed has chosen their settings."""
+    methods appear once the tuning seed has chosen their settings, and their each-round runs once
+    those reached 90 % on every seed."""
     runs = []
     for algo in ADVERSARIAL:   # the longest first
         runs += [(algo, TUNING_SEED, tag) for tag in SETTINGS]
         tag = chosen_settings(args, algo)
         runs += [(algo, s, tag or "?") for s in args.seeds if s != TUNING_SEED]
+        if tag is not None and reached_on_every_seed(args, algo, tag):
+            runs += [(algo, s, tag + EACH_ROUND) for s in args.seeds]
     return runs + [(m, s, "") for m in METHODS if m not in ADVERSARIAL for s in args.seeds]
 
 
@@ -262,13 +297,14 @@ def report(args: argparse.Namespace) -> None:
 
     args = every_seed(args)
     groups: dict[str, list[dict[str, Any]]] = {}
-    missing, carried, records = [], {}, RunRecords("peers")
+    missing, carried, records, found = [], {}, RunRecords("peers"), {}
     for method, seed, tag in planned(args):
         s = summary(args, method, seed, tag) if tag != "?" else None
+        found[method, seed, tag] = s
         if s is None:
-            missing.append(f"{method}{' (' + tag + ' settings)' if tag not in ('', '?') else ''} seed {seed}")
+            missing.append(f"{label_of(method, '' if tag == '?' else tag)} seed {seed}")
         if s is not None:
-            label = method if not tag else f"{method} ({tag} settings)"
+            label = label_of(method, tag)
             if "carried" in s:
                 carried[f"{label} seed {seed}"] = s.pop("carried")
             elif s["complete"]:   # this machine's run: kept for the machines that lack its directory
@@ -309,6 +345,9 @@ def report(args: argparse.Namespace) -> None:
                 ratios.append(f"{label}: more than {steps / dac:.2f}x DAC's env steps to 90 % (never there in its "
                               f"{steps} env steps, against DAC's median {dac})")
     seeds = " ".join(map(str, args.seeds))
+    agreement = [each_round_agreement(found[run], found.get((run[0], run[1], run[2].removesuffix(EACH_ROUND))))
+                 for run in found if run[2].endswith(EACH_ROUND) and found[run] is not None]
+    agreement = [a for a in agreement if a is not None]
     body = (
         f"Command: `python benchmarks/bench_peers.py --seeds {seeds} --demos {args.demos} --steps {args.steps} "
         f"--adversarial-steps {args.adversarial_steps} --report-only` (this section, from every run there is). "
@@ -323,7 +362,14 @@ def report(args: argparse.Namespace) -> None:
         f"`kuka` (benchmarks/imitation/kuka_<algo>.json) and `seals-hopper` (the library's tuned "
         f"`{LIBRARY_TUNED}`) compared on seed {TUNING_SEED}; the one with the higher mean success over its "
         f"evaluations ran the other seeds. Both are built with `allow_variable_horizon=True`, which "
-        f"biases them: without absorbing states GAIL's reward is a survival bonus.\n\n"
+        f"biases them: without absorbing states GAIL's reward is a survival bonus. "
+        f"`evaluated each round`: where a library method's chosen settings reached 90 % on every seed, the "
+        f"same runs again, evaluated after every PPO round and stopped at their first evaluation at 90 % (its "
+        f"held-out figure is that policy's), so each crossing is known to within one round"
+        + (f"; at the {sum(a[1] for a in agreement)} env-step counts both runs of a seed evaluated, their success "
+           f"agrees on {sum(a[0] for a in agreement)} (an uninterrupted run repeats the coarser one's training "
+           f"step for step)" if agreement else "")
+        + ".\n\n"
         + (carried_note(carried, "benchmarks/results/records/peers/") + "\n\n" if carried else "")
         + markdown_table(["method", "seeds", "steps to 90 %", "best", "final", "held-out (final policy)",
                           "steps run"], rows)
@@ -336,6 +382,16 @@ def report(args: argparse.Namespace) -> None:
                   {"groups": groups, "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}},
                   headline=headline)
     print(body)
+
+
+def each_round_agreement(fine: dict[str, Any], coarse: dict[str, Any] | None) -> tuple[int, int] | None:
+    """(agreeing, shared): of the env-step counts at which both an each-round run and its coarser
+    run were evaluated, how many have the same success rate in both."""
+    if coarse is None:
+        return None
+    rates = dict(zip(*coarse["curve"]))
+    shared = [(x, r) for x, r in zip(*fine["curve"]) if x in rates]
+    return sum(r == rates[x] for x, r in shared), len(shared)
 
 
 def status(args: argparse.Namespace) -> None:

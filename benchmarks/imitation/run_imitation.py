@@ -38,7 +38,8 @@ Settings: the library's tuned ones for the same task (``imitation/scripts/config
 arguments, rollout batch (split over 8 environments), reward network and policy; the demo
 batch size is capped at the number of demonstration transitions (4 trajectories subsampled
 give about 200). Evaluation: ``--eval-episodes`` deterministic episodes on reset seeds
-1,000,000 + i, every ``--eval-every`` env steps (BC: gradient steps).
+1,000,000 + i, every ``--eval-every`` env steps (BC: gradient steps); with ``--stop-at`` the
+run ends at its first evaluation with at least that success rate.
 
 Every run has its own directory ``runs/bench_mujoco/<task>/imitation-<algo>-s<seed>/`` (or ``--run-dir``):
 ``result.json`` (the evaluations, rewritten after each one; what ``--combine`` reads) and
@@ -220,6 +221,8 @@ def main() -> int:
     parser.add_argument("--demo-file", type=Path, default=None, help="the demonstrations (default: --data/<task>.npz)")
     parser.add_argument("--settings", type=Path, default=None,
                         help="settings in the library's tuned format (default: its tuned ones for the task)")
+    parser.add_argument("--stop-at", type=float, default=None,
+                        help="end the run at its first evaluation with at least this success rate (Kuka tasks)")
     parser.add_argument("--tag", default="", help="names the run directory apart (e.g. the settings compared)")
     parser.add_argument("--held-out-episodes", type=int, default=100,
                         help="a complete Kuka run's final test, on reset seeds 3,000,000 + i")
@@ -246,12 +249,14 @@ def main() -> int:
                          f"{args.subsampling}th step")
     result_file = path / "result.json"
     settings = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
-                if k not in ("status", "data", "runs", "run_dir", "steps")}
+                if k not in ("status", "data", "runs", "run_dir", "steps")
+                and not (k == "stop_at" and v is None)}   # so a run begun before --stop-at existed resumes
     if result_file.exists():
         result = json.loads(result_file.read_text())
         if result["settings"] != settings:
             raise SystemExit(f"run_imitation: {path} was started with other settings {result['settings']}")
         result["steps"] = args.steps
+        result["complete"] = finished(args, result)
         result["commands"].append(_command())
     else:
         result = {"task": args.task, "gym_id": gym_id(args.task), "algo": args.algo, "seed": args.seed,
@@ -295,11 +300,20 @@ def _revision() -> str:
                           text=True).stdout.strip() or "unknown"
 
 
+def finished(args: argparse.Namespace, result: dict[str, Any]) -> bool:
+    """Whether the run is done: its last evaluation is at ``--steps``, or reached ``--stop-at``."""
+    if not result["evaluations"]:
+        return False
+    last = result["evaluations"][-1]
+    return last[result["x_key"]] >= args.steps or (args.stop_at is not None
+                                                   and last.get("success_rate", 0.0) >= args.stop_at)
+
+
 def _record(args: argparse.Namespace, path: Path, result: dict[str, Any], x: int, row: dict[str, Any],
             started: float, done_before: int) -> None:
     result["evaluations"].append({result["x_key"]: x, **row,
                                   "seconds": round(args.seconds_before + time.time() - started, 1)})
-    result["complete"] = x >= args.steps
+    result["complete"] = finished(args, result)
     _write_json(path / "result.json", result)
     rate = (x - done_before) / max(1e-9, time.time() - started)
     success = f", success {row['success_rate']:.2f}" if "success_rate" in row else ""
@@ -370,20 +384,20 @@ def train_adversarial(args: argparse.Namespace, demos: dict[str, np.ndarray], pa
     next_eval = (learner.num_timesteps // args.eval_every + 1) * args.eval_every
     next_checkpoint = (learner.num_timesteps // args.checkpoint_every + 1) * args.checkpoint_every
     try:
-        while learner.num_timesteps < args.steps:
+        while learner.num_timesteps < args.steps and not finished(args, result):
             trainer.train_gen(trainer.gen_train_timesteps)   # one round, as AdversarialTrainer.train runs it
             for _ in range(trainer.n_disc_updates_per_round):
                 with networks.training(trainer.reward_train):   # training mode: the running norms update
                     trainer.train_disc()
             trainer.logger.dump(trainer._global_step)
             steps = learner.num_timesteps
-            if steps >= next_checkpoint or steps >= args.steps:
-                save()
-                next_checkpoint = (steps // args.checkpoint_every + 1) * args.checkpoint_every
             if steps >= next_eval or steps >= args.steps:
                 _record(args, path, result, steps, evaluate(eval_env, learner, args.eval_episodes), started,
                         done_before)
                 next_eval = (steps // args.eval_every + 1) * args.eval_every
+            if steps >= next_checkpoint or result["complete"]:
+                save()
+                next_checkpoint = (steps // args.checkpoint_every + 1) * args.checkpoint_every
             if _SIGNAL:
                 raise Stop
     except Stop:
