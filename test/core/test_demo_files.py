@@ -206,3 +206,19 @@ def test_the_shipped_demonstrations_load_and_agree_with_their_provenance(path):
     assert np.std(returns) == pytest.approx(provenance["expert_return_std"], rel=1e-3, abs=1e-3)
     assert provenance["expert_return_mean"] > provenance["random_return_mean"]
     assert normalized_score(provenance["expert_return_mean"], provenance) == pytest.approx(1.0)
+
+
+def test_the_imitation_runner_stops_at_its_first_evaluation_at_the_stop_rate():
+    import argparse
+
+    finished = _runner().finished
+    result = {"x_key": "env_steps", "evaluations": []}
+    args = argparse.Namespace(steps=10_000, stop_at=0.9)
+    assert not finished(args, result)
+    result["evaluations"].append({"env_steps": 2048, "success_rate": 0.88})
+    assert not finished(args, result)
+    result["evaluations"].append({"env_steps": 4096, "success_rate": 0.9})
+    assert finished(args, result)
+    assert not finished(argparse.Namespace(steps=10_000, stop_at=None), result)   # no --stop-at: to --steps
+    result["evaluations"].append({"env_steps": 10_240, "success_rate": 0.0})
+    assert finished(argparse.Namespace(steps=10_000, stop_at=None), result)

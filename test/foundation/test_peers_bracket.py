@@ -32,3 +32,47 @@ def test_the_report_covers_every_seed_whichever_a_command_ran():
 
     assert bench_peers.every_seed(argparse.Namespace(seeds=[4], demos=20)).seeds == [0, 1, 2, 3, 4]
     assert bench_peers.every_seed(argparse.Namespace(seeds=[7], demos=20)).seeds == [0, 1, 2, 3, 4, 7]
+
+
+def _summary(curve, complete=True):
+    reached = next((x for x, r in zip(*curve) if r >= 0.9), None)
+    return {"curve": curve, "complete": complete, "reach_90": reached}
+
+
+def test_each_round_runs_are_planned_only_for_settings_that_reached_90_on_every_seed(monkeypatch):
+    import argparse
+
+    args = argparse.Namespace(seeds=[0, 1], demos=20)
+    runs = {("airl", 0, "kuka"): _summary(([0, 10_240], [0.0, 1.0])),
+            ("airl", 0, "seals-hopper"): _summary(([0, 10_240], [0.0, 0.1])),
+            ("airl", 1, "kuka"): _summary(([0, 10_240], [0.0, 0.95])),
+            ("gail", 0, "kuka"): _summary(([0, 10_240], [0.0, 0.2])),
+            ("gail", 0, "seals-hopper"): _summary(([0, 10_240], [0.0, 0.1])),
+            ("gail", 1, "kuka"): _summary(([0, 10_240], [0.0, 0.2]))}
+    monkeypatch.setattr(bench_peers, "summary", lambda a, m, s, t: runs.get((m, s, t)))
+    plan = bench_peers.planned(args)
+    assert [r for r in plan if r[2].endswith(bench_peers.EACH_ROUND)] == [("airl", 0, "kuka-each-round"),
+                                                                          ("airl", 1, "kuka-each-round")]
+    runs["airl", 1, "kuka"] = _summary(([0, 10_240], [0.0, 0.85]))   # one seed short of 90 %: none planned
+    assert not [r for r in bench_peers.planned(args) if r[2].endswith(bench_peers.EACH_ROUND)]
+
+
+def test_an_each_round_run_evaluates_every_ppo_round_of_its_settings_and_stops_at_90():
+    import argparse
+
+    args = argparse.Namespace(seeds=[0], demos=20, steps=10_000, bc_steps=5_000, adversarial_steps=300_000,
+                              adversarial_eval_every=10_000, held_out_episodes=100, work=Path("/tmp/w"))
+    fine = bench_peers.command(args, "airl", 0, "kuka-each-round")
+    coarse = bench_peers.command(args, "airl", 0, "kuka")
+    assert fine[fine.index("--eval-every") + 1] == "2048"   # kuka_airl.json: 8 envs x 256 steps a round
+    assert fine[fine.index("--stop-at") + 1] == "0.9" and "--stop-at" not in coarse
+    assert fine[fine.index("--settings") + 1] == coarse[coarse.index("--settings") + 1]
+    assert bench_peers.run_settings(args, "airl", 0, "kuka-each-round")["eval_every"] == 2048
+    assert bench_peers.label_of("airl", "kuka-each-round") == "airl (kuka settings, evaluated each round)"
+
+
+def test_each_round_agreement_counts_the_shared_evaluations_with_the_same_success():
+    fine = _summary(([0, 2048, 4096, 10_240, 12_288, 20_480], [0.0, 0.1, 0.2, 0.3, 0.5, 0.9]))
+    coarse = _summary(([0, 10_240, 20_480, 30_720], [0.0, 0.3, 0.88, 1.0]))
+    assert bench_peers.each_round_agreement(fine, coarse) == (2, 3)
+    assert bench_peers.each_round_agreement(fine, None) is None
