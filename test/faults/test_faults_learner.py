@@ -119,3 +119,31 @@ def test_a_simulator_killed_and_restarted_mid_training_is_recovered_and_sigterm_
     assert learner.stop(signal.SIGTERM, timeout=60) == 0, learner.log()[-3000:]
     saved = torch.load(run / "checkpoints" / "latest.pt", weights_only=True)["counters"]["env_steps"]
     assert saved >= steps() > stalled   # SIGTERM loses no step
+
+
+def test_a_simulator_gone_for_good_ends_the_learner_with_status_1_after_peer_timeout_keeping_every_step(
+        node_process, ros_client, tmp_path):
+    import torch
+    from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+
+    from dac_msgs.msg import TrainingStatus
+
+    run = tmp_path / "run"
+    statuses = []
+    ros_client.node.create_subscription(TrainingStatus, "/training_status", statuses.append, QoSProfile(
+        depth=10, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
+    learner = node_process("dac_ros", "dac_learner", "--ros-args", "-p", f"run_dir:={run}", "-p", "scripted_demos:=3",
+                           "-p", "total_steps:=1000000", "-p", "step_timeout:=0.5", "-p", "step_retries:=1",
+                           "-p", "reply_timeout:=1.0", "-p", "peer_timeout:=5.0", "-p", "sim_namespaces:=['/g0']",
+                           *TRAIN)
+    sim = node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", "__ns:=/g0")
+    # past the random start (agent.start_steps 50), so updates run while it waits
+    assert ros_client.spin_until(lambda: statuses and statuses[-1].env_steps >= 120, timeout=240), \
+        learner.log()[-3000:]
+    sim.stop(signal.SIGKILL)
+    assert learner.wait_exit(180) == 1, learner.log()[-3000:]
+    [line] = [line for line in learner.log().splitlines() if "[ERROR]" in line]
+    assert "simulator /g0 sent nothing" in line and "checkpoint saved, stopping" in line, line
+    assert "Traceback" not in learner.log()
+    saved = torch.load(run / "checkpoints" / "latest.pt", weights_only=True)["counters"]["env_steps"]
+    assert saved >= statuses[-1].env_steps >= 120
