@@ -29,9 +29,11 @@ Runs, one process each, resumable (the same command continues an interrupted one
 * ``<algo>`` with ``<settings>-each-round``: where a library method's chosen settings reached
   90 % on every seed, the same runs again, evaluated after every PPO round and stopped at their
   first evaluation at 90 % (``run_imitation.py --stop-at 0.9``), so where each crossed is known to
-  within one round, not one ``--adversarial-eval-every``. An uninterrupted run repeats the
-  coarser one's training step for step (the evaluations draw on none of its random streams);
-  the report counts the evaluations both made that agree.
+  within one round, not one ``--adversarial-eval-every``. At the same code a run's training does
+  not depend on how often it is evaluated (the evaluations draw on none of its random streams:
+  runs evaluated every 2048 and every 4096 env steps hold the same weights after 8192); the
+  report counts the evaluations an each-round run shares with its coarser run that agree, and
+  names the revisions both were made at.
 
 The figure a user would deploy by: each run's final policy on 100 held-out layouts (reset seeds
 3,000,000 + i, used by no run for anything else).
@@ -297,10 +299,12 @@ def report(args: argparse.Namespace) -> None:
 
     args = every_seed(args)
     groups: dict[str, list[dict[str, Any]]] = {}
-    missing, carried, records, found = [], {}, RunRecords("peers"), {}
+    missing, carried, records, found, revisions = [], {}, RunRecords("peers"), {}, {}
     for method, seed, tag in planned(args):
         s = summary(args, method, seed, tag) if tag != "?" else None
         found[method, seed, tag] = s
+        if s is not None and method in ADVERSARIAL:
+            revisions[method, seed, tag] = run_revision(args, method, seed, tag, s)
         if s is None:
             missing.append(f"{label_of(method, '' if tag == '?' else tag)} seed {seed}")
         if s is not None:
@@ -345,9 +349,14 @@ def report(args: argparse.Namespace) -> None:
                 ratios.append(f"{label}: more than {steps / dac:.2f}x DAC's env steps to 90 % (never there in its "
                               f"{steps} env steps, against DAC's median {dac})")
     seeds = " ".join(map(str, args.seeds))
-    agreement = [each_round_agreement(found[run], found.get((run[0], run[1], run[2].removesuffix(EACH_ROUND))))
-                 for run in found if run[2].endswith(EACH_ROUND) and found[run] is not None]
-    agreement = [a for a in agreement if a is not None]
+    agreement = []
+    for (method, seed, tag), fine in found.items():
+        coarse = (method, seed, tag.removesuffix(EACH_ROUND))
+        if tag.endswith(EACH_ROUND) and fine is not None and found.get(coarse) is not None:
+            same, shared = each_round_agreement(fine, found[coarse])
+            at = (f"both at revision {revisions[coarse]}" if revisions[coarse] == revisions[method, seed, tag] else
+                  f"the coarser run at revision {revisions[coarse]}, this one at {revisions[method, seed, tag]}")
+            agreement.append(f"{same} of {shared} for seed {seed} ({at})")
     body = (
         f"Command: `python benchmarks/bench_peers.py --seeds {seeds} --demos {args.demos} --steps {args.steps} "
         f"--adversarial-steps {args.adversarial_steps} --report-only` (this section, from every run there is). "
@@ -366,9 +375,8 @@ def report(args: argparse.Namespace) -> None:
         f"`evaluated each round`: where a library method's chosen settings reached 90 % on every seed, the "
         f"same runs again, evaluated after every PPO round and stopped at their first evaluation at 90 % (its "
         f"held-out figure is that policy's), so each crossing is known to within one round"
-        + (f"; at the {sum(a[1] for a in agreement)} env-step counts both runs of a seed evaluated, their success "
-           f"agrees on {sum(a[0] for a in agreement)} (an uninterrupted run repeats the coarser one's training "
-           f"step for step)" if agreement else "")
+        + ("; of the evaluations an each-round run shares with the coarser run of its seed (the same env "
+           "steps), the success rates agree on " + ", ".join(agreement) if agreement else "")
         + ".\n\n"
         + (carried_note(carried, "benchmarks/results/records/peers/") + "\n\n" if carried else "")
         + markdown_table(["method", "seeds", "steps to 90 %", "best", "final", "held-out (final policy)",
@@ -384,11 +392,17 @@ def report(args: argparse.Namespace) -> None:
     print(body)
 
 
-def each_round_agreement(fine: dict[str, Any], coarse: dict[str, Any] | None) -> tuple[int, int] | None:
+def run_revision(args: argparse.Namespace, method: str, seed: int, tag: str, found: dict[str, Any]) -> str:
+    """The revision a library run was made at: its record's, else its ``result.json``'s."""
+    if "carried" in found:
+        return found["carried"].revision
+    result = run_dir(args.work, method, seed, tag) / "result.json"
+    return json.loads(result.read_text()).get("revision", "unknown") if result.exists() else "unknown"
+
+
+def each_round_agreement(fine: dict[str, Any], coarse: dict[str, Any]) -> tuple[int, int]:
     """(agreeing, shared): of the env-step counts at which both an each-round run and its coarser
     run were evaluated, how many have the same success rate in both."""
-    if coarse is None:
-        return None
     rates = dict(zip(*coarse["curve"]))
     shared = [(x, r) for x, r in zip(*fine["curve"]) if x in rates]
     return sum(r == rates[x] for x, r in shared), len(shared)

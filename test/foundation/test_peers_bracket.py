@@ -75,4 +75,3 @@ def test_each_round_agreement_counts_the_shared_evaluations_with_the_same_succes
     fine = _summary(([0, 2048, 4096, 10_240, 12_288, 20_480], [0.0, 0.1, 0.2, 0.3, 0.5, 0.9]))
     coarse = _summary(([0, 10_240, 20_480, 30_720], [0.0, 0.3, 0.88, 1.0]))
     assert bench_peers.each_round_agreement(fine, coarse) == (2, 3)
-    assert bench_peers.each_round_agreement(fine, None) is None
