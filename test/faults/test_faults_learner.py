@@ -17,6 +17,32 @@ def error_lines(log: str) -> list[str]:
     return [line for line in log.splitlines() if "error:" in line]
 
 
+def training_statuses(ros_client) -> list:
+    """The learner's TrainingStatus messages as they arrive (the latched last one first)."""
+    from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+
+    from dac_msgs.msg import TrainingStatus
+
+    statuses: list = []
+    ros_client.node.create_subscription(TrainingStatus, "/training_status", statuses.append, QoSProfile(
+        depth=10, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
+    return statuses
+
+
+def learner_and_sim(node_process, run, ns: str, *liveness: str):
+    """A learner training against one lockstep kuka_sim in ``ns``, with the ``liveness`` parameters."""
+    learner = node_process("dac_ros", "dac_learner", "--ros-args", "-p", f"run_dir:={run}", "-p", "scripted_demos:=3",
+                           "-p", "total_steps:=1000000", *liveness, "-p", f"sim_namespaces:=['{ns}']", *TRAIN)
+    sim = node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", f"__ns:={ns}")
+    return learner, sim
+
+
+def saved_env_steps(run) -> int:
+    import torch
+
+    return torch.load(run / "checkpoints" / "latest.pt", weights_only=True)["counters"]["env_steps"]
+
+
 @pytest.mark.parametrize("args, names", [
     (["-p", "checkpoint_every:=0"], "checkpoint_every"),
     (["-p", "control_hz:=-1.0"], "control_hz"),
@@ -38,14 +64,11 @@ def test_parameters_are_read_only_and_bad_demonstrations_never_kill_the_learner(
     import torch
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
-    from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+    from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 
-    from dac_msgs.msg import TrainingStatus, Transition
+    from dac_msgs.msg import Transition
 
-    run = tmp_path / "run"
-    statuses = []
-    ros_client.node.create_subscription(TrainingStatus, "/training_status", statuses.append, QoSProfile(
-        depth=10, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
+    run, statuses = tmp_path / "run", training_statuses(ros_client)
     learner = node_process("dac_ros", "dac_learner", "--ros-args", "-p", f"run_dir:={run}", "-p", "live_demos:=1",
                            *TRAIN)
     assert ros_client.spin_until(lambda: statuses, timeout=120), learner.log()[-3000:]
@@ -93,19 +116,8 @@ def test_parameters_are_read_only_and_bad_demonstrations_never_kill_the_learner(
 
 def test_a_simulator_killed_and_restarted_mid_training_is_recovered_and_sigterm_keeps_every_step(
         node_process, ros_client, tmp_path):
-    import torch
-    from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
-
-    from dac_msgs.msg import TrainingStatus
-
-    run = tmp_path / "run"
-    statuses = []
-    ros_client.node.create_subscription(TrainingStatus, "/training_status", statuses.append, QoSProfile(
-        depth=10, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
-    learner = node_process("dac_ros", "dac_learner", "--ros-args", "-p", f"run_dir:={run}", "-p", "scripted_demos:=3",
-                           "-p", "total_steps:=1000000", "-p", "step_timeout:=0.5", "-p", "step_retries:=2",
-                           "-p", "sim_namespaces:=['/f0']", *TRAIN)
-    sim = node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", "__ns:=/f0")
+    run, statuses = tmp_path / "run", training_statuses(ros_client)
+    learner, sim = learner_and_sim(node_process, run, "/f0", "-p", "step_timeout:=0.5", "-p", "step_retries:=2")
 
     def steps() -> int:
         return statuses[-1].env_steps if statuses else 0
@@ -117,26 +129,14 @@ def test_a_simulator_killed_and_restarted_mid_training_is_recovered_and_sigterm_
     stats = {s.name: s.value for s in statuses[-1].statistics}
     assert sum(v for k, v in stats.items() if k.startswith("aborted_")) >= 1, stats
     assert learner.stop(signal.SIGTERM, timeout=60) == 0, learner.log()[-3000:]
-    saved = torch.load(run / "checkpoints" / "latest.pt", weights_only=True)["counters"]["env_steps"]
-    assert saved >= steps() > stalled   # SIGTERM loses no step
+    assert saved_env_steps(run) >= steps() > stalled   # SIGTERM loses no step
 
 
 def test_a_simulator_gone_for_good_ends_the_learner_with_status_1_after_peer_timeout_keeping_every_step(
         node_process, ros_client, tmp_path):
-    import torch
-    from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
-
-    from dac_msgs.msg import TrainingStatus
-
-    run = tmp_path / "run"
-    statuses = []
-    ros_client.node.create_subscription(TrainingStatus, "/training_status", statuses.append, QoSProfile(
-        depth=10, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
-    learner = node_process("dac_ros", "dac_learner", "--ros-args", "-p", f"run_dir:={run}", "-p", "scripted_demos:=3",
-                           "-p", "total_steps:=1000000", "-p", "step_timeout:=0.5", "-p", "step_retries:=1",
-                           "-p", "reply_timeout:=1.0", "-p", "peer_timeout:=5.0", "-p", "sim_namespaces:=['/g0']",
-                           *TRAIN)
-    sim = node_process("dac_kuka_sim", "kuka_sim", "--ros-args", "-p", "mode:=lockstep", "-r", "__ns:=/g0")
+    run, statuses = tmp_path / "run", training_statuses(ros_client)
+    learner, sim = learner_and_sim(node_process, run, "/g0", "-p", "step_timeout:=0.5", "-p", "step_retries:=1",
+                                   "-p", "reply_timeout:=1.0", "-p", "peer_timeout:=5.0")
     # past the random start (agent.start_steps 50), so updates run while it waits
     assert ros_client.spin_until(lambda: statuses and statuses[-1].env_steps >= 120, timeout=240), \
         learner.log()[-3000:]
@@ -145,5 +145,4 @@ def test_a_simulator_gone_for_good_ends_the_learner_with_status_1_after_peer_tim
     [line] = [line for line in learner.log().splitlines() if "[ERROR]" in line]
     assert "simulator /g0 sent nothing" in line and "checkpoint saved, stopping" in line, line
     assert "Traceback" not in learner.log()
-    saved = torch.load(run / "checkpoints" / "latest.pt", weights_only=True)["counters"]["env_steps"]
-    assert saved >= statuses[-1].env_steps >= 120
+    assert saved_env_steps(run) >= statuses[-1].env_steps >= 120
