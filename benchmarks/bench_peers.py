@@ -26,6 +26,9 @@ Runs, one process each, resumable (the same command continues an interrupted one
   ``allow_variable_horizon=True`` (Kuka episodes end when the block is reached), which the
   library warns biases them: GAIL's reward ``-log(1 - D)`` is positive everywhere, a survival
   bonus that pays for not finishing, the bias the DAC paper's absorbing states remove.
+* ``dac-dense``, ``dac-catch-up-dense``: the same as ``dac`` and ``dac-catch-up``, evaluated every
+  50 env steps and stopped at their first evaluation at 90 %, so where each crossed is known to
+  within an episode or two; their ratios are to the library's each-round runs (below).
 * ``<algo>`` with ``<settings>-each-round``: where a library method's chosen settings reached
   90 % on every seed, the same runs again, evaluated after every PPO round and stopped at their
   first evaluation at 90 % (``run_imitation.py --stop-at 0.9``), so where each crossed is known to
@@ -73,8 +76,14 @@ ADVERSARIAL = ("airl", "gail")   # the library's methods, each with both setting
 #: The project's methods -> their dac_train flags (dac-catch-up: the random start's updates at once, agent.catch_up).
 OURS = {"dac": ["--algo", "dac"], "dac-catch-up": ["--algo", "dac", "--set", "agent.catch_up=true"],
         "bc": ["--algo", "bc"]}
+#: A run that pins its crossing: evaluated as often as its policy changes, or nearly, and stopped at
+#: its first evaluation at 90 %. The library's (a settings tag's suffix): after every PPO round,
+#: the only times its policy changes. The project's (a method's suffix): every DENSE_EVERY env steps
+#: (its policy changes every env step; an evaluation waits for the episode's end).
+EACH_ROUND, DENSE, DENSE_EVERY = "-each-round", "-dense", 50
+OURS.update({f"{m}{DENSE}": [*OURS[m], "--dense-eval-every", str(DENSE_EVERY), "--stop-at-success", "0.9",
+                             "--stop-patience", "1"] for m in ("dac", "dac-catch-up")})
 METHODS = (*ADVERSARIAL, *OURS)
-EACH_ROUND = "-each-round"   # a settings tag's suffix: evaluated every PPO round, stopped at 90 %
 PLOT = HERE / "plots" / "peers_kukareach.png"
 
 
@@ -140,7 +149,18 @@ def eval_every(args: argparse.Namespace, method: str, tag: str) -> int:
     return args.adversarial_eval_every
 
 
+def pinned(method: str, tag: str) -> bool:
+    return tag.endswith(EACH_ROUND) or method.endswith(DENSE)
+
+
+def coarse_of(method: str, seed: int, tag: str) -> tuple[str, int, str]:
+    """The run a pinned run pins the crossing of."""
+    return method.removesuffix(DENSE), seed, tag.removesuffix(EACH_ROUND)
+
+
 def label_of(method: str, tag: str) -> str:
+    if method.endswith(DENSE):
+        return f"{method.removesuffix(DENSE)} (evaluated every {DENSE_EVERY} env steps)"
     if not tag:
         return method
     if tag.endswith(EACH_ROUND):
@@ -176,7 +196,7 @@ def summary(args: argparse.Namespace, method: str, seed: int, tag: str) -> dict[
             "held_out": None if test is None else test["success_rate"],
             "curve": ([e["x"] for e in evals], [e["success_rate"] for e in evals]),
             "complete": test is not None and (evals[-1]["x"] >= budget(args, method) or (
-                tag.endswith(EACH_ROUND) and evals[-1]["success_rate"] >= 0.9))}
+                pinned(method, tag) and evals[-1]["success_rate"] >= 0.9))}
 
 
 def complete(args: argparse.Namespace, method: str, seed: int, tag: str = "") -> bool:
@@ -334,11 +354,11 @@ def report(args: argparse.Namespace) -> None:
     PLOT.parent.mkdir(exist_ok=True)
     plot_seed_curves(curves, PLOT, f"{TASK} from {args.demos} scripted demonstrations", "evaluation success rate",
                      hline=0.9)
-    ratios = []
-    for ours in (m for m in OURS if m != "bc" and m in medians):
+    ratios, is_pinned = [], {label_of(m, t): pinned(m, t) for m, _, t in found}
+    for ours in (label_of(m, "") for m in OURS if m != "bc" and label_of(m, "") in medians):
         dac, name = medians[ours], "DAC's" if ours == "dac" else f"{ours}'s"
         for label, median in medians.items():
-            if label.startswith(ADVERSARIAL):
+            if label.startswith(ADVERSARIAL) and is_pinned[label] == is_pinned[ours]:
                 low, high = (median_of([last_below(r["curve"], 0.9) for r in groups[side]]) for side in (label, ours))
                 ratios.append(f"{label}: {median / dac:.2f}x {name} env steps to 90 % (medians over seeds, "
                               f"{median} against {dac}); each crossed 90 % after its last evaluation below "
@@ -351,12 +371,14 @@ def report(args: argparse.Namespace) -> None:
     seeds = " ".join(map(str, args.seeds))
     agreement = []
     for (method, seed, tag), fine in found.items():
-        coarse = (method, seed, tag.removesuffix(EACH_ROUND))
+        coarse = coarse_of(method, seed, tag)
         if tag.endswith(EACH_ROUND) and fine is not None and found.get(coarse) is not None:
             same, shared = each_round_agreement(fine, found[coarse])
             at = (f"both at revision {revisions[coarse]}" if revisions[coarse] == revisions[method, seed, tag] else
                   f"the coarser run at revision {revisions[coarse]}, this one at {revisions[method, seed, tag]}")
             agreement.append(f"{same} of {shared} for seed {seed} ({at})")
+    dense_agreement = [each_round_agreement(fine, found[coarse_of(*run)]) for run, fine in found.items()
+                       if run[0].endswith(DENSE) and fine is not None and found.get(coarse_of(*run)) is not None]
     body = (
         f"Command: `python benchmarks/bench_peers.py --seeds {seeds} --demos {args.demos} --steps {args.steps} "
         f"--adversarial-steps {args.adversarial_steps} --report-only` (this section, from every run there is). "
@@ -377,7 +399,13 @@ def report(args: argparse.Namespace) -> None:
         f"held-out figure is that policy's), so each crossing is known to within one round"
         + ("; of the evaluations an each-round run shares with the coarser run of its seed (the same env "
            "steps), the success rates agree on " + ", ".join(agreement) if agreement else "")
-        + ".\n\n"
+        + f". `evaluated every {DENSE_EVERY} env steps`: the project's DAC runs again, evaluated every "
+        f"{DENSE_EVERY} env steps up to 5000 (each at the first episode end after it is due; every 250 before) "
+        f"and stopped at their first evaluation at 90 % (`--dense-eval-every {DENSE_EVERY} --stop-at-success 0.9 "
+        f"--stop-patience 1`), so each crossing is known to within an episode or two"
+        + (f"; their evaluations at the env steps the coarser runs evaluated at agree with those on "
+           f"{sum(a[0] for a in dense_agreement)} of {sum(a[1] for a in dense_agreement)}" if dense_agreement else "")
+        + ". The ratios set pinned runs against pinned runs and the others against the others.\n\n"
         + (carried_note(carried, "benchmarks/results/records/peers/") + "\n\n" if carried else "")
         + markdown_table(["method", "seeds", "steps to 90 %", "best", "final", "held-out (final policy)",
                           "steps run"], rows)

@@ -75,3 +75,22 @@ def test_each_round_agreement_counts_the_shared_evaluations_with_the_same_succes
     fine = _summary(([0, 2048, 4096, 10_240, 12_288, 20_480], [0.0, 0.1, 0.2, 0.3, 0.5, 0.9]))
     coarse = _summary(([0, 10_240, 20_480, 30_720], [0.0, 0.3, 0.88, 1.0]))
     assert bench_peers.each_round_agreement(fine, coarse) == (2, 3)
+
+
+def test_a_dense_dac_run_is_the_coarse_one_evaluated_every_50_env_steps_and_stopped_at_90():
+    import argparse
+
+    args = argparse.Namespace(seeds=[0], demos=20, steps=10_000, bc_steps=5_000, adversarial_steps=300_000,
+                              adversarial_eval_every=10_000, held_out_episodes=100, work=Path("/tmp/w"))
+    for coarse in ("dac", "dac-catch-up"):
+        dense = bench_peers.command(args, coarse + "-dense", 0, "")
+        plain = bench_peers.command(args, coarse, 0, "")
+        assert dense[dense.index("--dense-eval-every") + 1] == "50" and "--dense-eval-every" not in plain
+        assert dense[dense.index("--stop-at-success") + 1] == "0.9" and dense[dense.index("--stop-patience") + 1] == "1"
+        extra = [a for a in dense if a not in plain]
+        assert set(extra) <= {"--dense-eval-every", "50", "--stop-at-success", "0.9", "--stop-patience", "1"} | {
+            str(p) for p in (args.work / "KukaReach-v0" / f"{coarse}-dense-s0",)}
+        assert bench_peers.coarse_of(coarse + "-dense", 0, "") == (coarse, 0, "")
+    assert bench_peers.label_of("dac-catch-up-dense", "") == "dac-catch-up (evaluated every 50 env steps)"
+    assert bench_peers.pinned("dac-dense", "") and bench_peers.pinned("airl", "kuka-each-round")
+    assert not bench_peers.pinned("dac", "") and not bench_peers.pinned("airl", "kuka")
