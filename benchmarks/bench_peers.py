@@ -26,13 +26,16 @@ Runs, one process each, resumable (the same command continues an interrupted one
   ``allow_variable_horizon=True`` (Kuka episodes end when the block is reached), which the
   library warns biases them: GAIL's reward ``-log(1 - D)`` is positive everywhere, a survival
   bonus that pays for not finishing, the bias the DAC paper's absorbing states remove.
-* ``dac-dense``, ``dac-catch-up-dense``: the same as ``dac`` and ``dac-catch-up``, evaluated every
-  50 env steps and stopped at their first evaluation at 90 %, so where each crossed is known to
-  within an episode or two; their ratios are to the library's each-round runs (below).
+* Pinned runs, which say where a run reached 90 % to within the time its policy takes to change,
+  and on more than one lucky evaluation: evaluated as often as that, and stopped at the first
+  policy at 90 % on 3 disjoint sets of 50 layouts, evaluated one after the other with no training
+  between (the rule ``make demo`` stops on). Their ratios are to each other.
+* ``dac-dense``, ``dac-catch-up-dense``: the same as ``dac`` and ``dac-catch-up``, pinned:
+  evaluated every 50 env steps (``--dense-eval-every 50 --stop-at-success 0.9 --stop-confirm
+  --stop-patience 3``).
 * ``<algo>`` with ``<settings>-each-round``: where a library method's chosen settings reached
-  90 % on every seed, the same runs again, evaluated after every PPO round and stopped at their
-  first evaluation at 90 % (``run_imitation.py --stop-at 0.9``), so where each crossed is known to
-  within one round, not one ``--adversarial-eval-every``. At the same code a run's training does
+  90 % on every seed, the same runs again, pinned: evaluated after every PPO round
+  (``run_imitation.py --stop-at 0.9 --stop-patience 3``). At the same code a run's training does
   not depend on how often it is evaluated (the evaluations draw on none of its random streams:
   runs evaluated every 2048 and every 4096 env steps hold the same weights after 8192); the
   report counts the evaluations an each-round run shares with its coarser run that agree, and
@@ -77,12 +80,14 @@ ADVERSARIAL = ("airl", "gail")   # the library's methods, each with both setting
 OURS = {"dac": ["--algo", "dac"], "dac-catch-up": ["--algo", "dac", "--set", "agent.catch_up=true"],
         "bc": ["--algo", "bc"]}
 #: A run that pins its crossing: evaluated as often as its policy changes, or nearly, and stopped at
-#: its first evaluation at 90 %. The library's (a settings tag's suffix): after every PPO round,
-#: the only times its policy changes. The project's (a method's suffix): every DENSE_EVERY env steps
-#: (its policy changes every env step; an evaluation waits for the episode's end).
-EACH_ROUND, DENSE, DENSE_EVERY = "-each-round", "-dense", 50
+#: the first policy at 90 % on PATIENCE disjoint sets of 50 layouts, evaluated one after the other
+#: with no training between (dac_train's --stop-confirm), so a lucky evaluation does not count.
+#: The library's (a settings tag's suffix): after every PPO round, the only times its policy
+#: changes. The project's (a method's suffix): every DENSE_EVERY env steps (its policy changes
+#: every env step; an evaluation waits for the episode's end).
+EACH_ROUND, DENSE, DENSE_EVERY, PATIENCE = "-each-round", "-dense", 50, 3
 OURS.update({f"{m}{DENSE}": [*OURS[m], "--dense-eval-every", str(DENSE_EVERY), "--stop-at-success", "0.9",
-                             "--stop-patience", "1"] for m in ("dac", "dac-catch-up")})
+                             "--stop-confirm", "--stop-patience", str(PATIENCE)] for m in ("dac", "dac-catch-up")})
 METHODS = (*ADVERSARIAL, *OURS)
 PLOT = HERE / "plots" / "peers_kukareach.png"
 
@@ -174,6 +179,8 @@ def run_settings(args: argparse.Namespace, method: str, seed: int, tag: str) -> 
                 "budget": budget(args, method), "held_out_episodes": args.held_out_episodes}
     if method not in OURS:
         settings["eval_every"] = eval_every(args, method, tag)
+    if pinned(method, tag):
+        settings["stop"] = f"0.9 on {PATIENCE} sets of layouts"
     return settings
 
 
@@ -190,13 +197,23 @@ def summary(args: argparse.Namespace, method: str, seed: int, tag: str) -> dict[
     if not evals:
         carried = RunRecords("peers").load(record_name(method, seed, tag), run_settings(args, method, seed, tag))
         return None if carried is None else {**carried.summary, "carried": carried}
-    test = held_out(path)
-    return {"seed": seed, "reach_90": first_reaching(evals, 0.9), "best": max(e["success_rate"] for e in evals),
-            "final": evals[-1]["success_rate"], "last_x": int(evals[-1]["x"]),
-            "held_out": None if test is None else test["success_rate"],
-            "curve": ([e["x"] for e in evals], [e["success_rate"] for e in evals]),
-            "complete": test is not None and (evals[-1]["x"] >= budget(args, method) or (
-                pinned(method, tag) and evals[-1]["success_rate"] >= 0.9))}
+    test, ordinary = held_out(path), [e for e in evals if not e.get("confirms")]
+    held = held_at(evals, 0.9) if pinned(method, tag) else None
+    return {"seed": seed, "reach_90": held if pinned(method, tag) else first_reaching(ordinary, 0.9),
+            "best": max(e["success_rate"] for e in ordinary), "final": ordinary[-1]["success_rate"],
+            "last_x": int(evals[-1]["x"]), "held_out": None if test is None else test["success_rate"],
+            "curve": ([e["x"] for e in ordinary], [e["success_rate"] for e in ordinary]),
+            "complete": test is not None and (evals[-1]["x"] >= budget(args, method) or held is not None)}
+
+
+def held_at(evals: list[dict[str, Any]], threshold: float) -> int | None:
+    """The steps at which a pinned run's policy reached ``threshold`` on PATIENCE sets of layouts,
+    one after the other (its last evaluation and the confirmations before it), else None."""
+    tail = evals[-PATIENCE:]
+    if (len(tail) == PATIENCE and tail[-1].get("confirms", 0) == PATIENCE - 1
+            and all(e["x"] == tail[-1]["x"] and e["success_rate"] >= threshold for e in tail)):
+        return int(tail[-1]["x"])
+    return None
 
 
 def complete(args: argparse.Namespace, method: str, seed: int, tag: str = "") -> bool:
@@ -221,7 +238,7 @@ def command(args: argparse.Namespace, method: str, seed: int, tag: str) -> list[
             "--subsampling", "1", "--eval-every", str(eval_every(args, method, tag)), "--eval-episodes", "50",
             "--checkpoint-every", str(args.adversarial_eval_every), "--demo-file", demos, "--tag", tag,
             "--held-out-episodes", str(args.held_out_episodes), "--runs", str(args.work),
-            "--settings", str(settings_file(method, tag)), *(["--stop-at", "0.9"] if tag.endswith(EACH_ROUND) else [])]
+            "--settings", str(settings_file(method, tag)), *(["--stop-at", "0.9", "--stop-patience", str(PATIENCE)] if tag.endswith(EACH_ROUND) else [])]
 
 
 def train_then_test(path: Path, train: list[str], episodes: int) -> int:
@@ -310,6 +327,14 @@ def last_below(curve: tuple[list[int], list[float]], threshold: float) -> int:
     return int(xs[first - 1]) if first else 0
 
 
+def crossed_after(run: dict[str, Any], pinned_run: bool) -> int:
+    """The steps of the evaluation before the one at which ``run`` counts as at 90 %: its last one below
+    90 %, or for a pinned run its last one before the policy that held."""
+    if pinned_run:
+        return max([x for x in run["curve"][0] if x < run["reach_90"]], default=0)
+    return last_below(run["curve"], 0.9)
+
+
 def median_of(xs: list[int]) -> int:
     return sorted(xs)[len(xs) // 2]
 
@@ -359,7 +384,8 @@ def report(args: argparse.Namespace) -> None:
         dac, name = medians[ours], "DAC's" if ours == "dac" else f"{ours}'s"
         for label, median in medians.items():
             if label.startswith(ADVERSARIAL) and is_pinned[label] == is_pinned[ours]:
-                low, high = (median_of([last_below(r["curve"], 0.9) for r in groups[side]]) for side in (label, ours))
+                low, high = (median_of([crossed_after(r, is_pinned[side]) for r in groups[side]])
+                             for side in (label, ours))
                 ratios.append(f"{label}: {median / dac:.2f}x {name} env steps to 90 % (medians over seeds, "
                               f"{median} against {dac}); each crossed 90 % after its last evaluation below "
                               f"(medians {low} and {high}), so the ratio lies between {low / dac:.1f}x and "
@@ -394,15 +420,19 @@ def report(args: argparse.Namespace) -> None:
         f"`{LIBRARY_TUNED}`) compared on seed {TUNING_SEED}; the one with the higher mean success over its "
         f"evaluations ran the other seeds. Both are built with `allow_variable_horizon=True`, which "
         f"biases them: without absorbing states GAIL's reward is a survival bonus. "
+        f"Pinned runs say where a run reached 90 % to within the time its policy takes to change, and not on "
+        f"one lucky evaluation: they stop at the first policy at 90 % on {PATIENCE} disjoint sets of 50 layouts "
+        f"(reset seeds 1,000,000 + 50k + i, the k-th), evaluated one after the other with no training between "
+        f"(the rule `make demo` stops on); their steps to 90 % are that policy's, best and final are over the "
+        f"first set's evaluations, and the held-out figure is the policy they stopped on. "
         f"`evaluated each round`: where a library method's chosen settings reached 90 % on every seed, the "
-        f"same runs again, evaluated after every PPO round and stopped at their first evaluation at 90 % (its "
-        f"held-out figure is that policy's), so each crossing is known to within one round"
+        f"same runs again, pinned, evaluated after every PPO round (the only times its policy changes; "
+        f"`run_imitation.py --stop-at 0.9 --stop-patience {PATIENCE}`)"
         + ("; of the evaluations an each-round run shares with the coarser run of its seed (the same env "
            "steps), the success rates agree on " + ", ".join(agreement) if agreement else "")
-        + f". `evaluated every {DENSE_EVERY} env steps`: the project's DAC runs again, evaluated every "
-        f"{DENSE_EVERY} env steps up to 5000 (each at the first episode end after it is due; every 250 before) "
-        f"and stopped at their first evaluation at 90 % (`--dense-eval-every {DENSE_EVERY} --stop-at-success 0.9 "
-        f"--stop-patience 1`), so each crossing is known to within an episode or two"
+        + f". `evaluated every {DENSE_EVERY} env steps`: the project's DAC runs again, pinned, evaluated every "
+        f"{DENSE_EVERY} env steps up to 5000 and every 1000 after (each at the first episode end after it is "
+        f"due; `--dense-eval-every {DENSE_EVERY} --stop-at-success 0.9 --stop-confirm --stop-patience {PATIENCE}`)"
         + (f"; their evaluations at the env steps the coarser runs evaluated at agree with those on "
            f"{sum(a[0] for a in dense_agreement)} of {sum(a[1] for a in dense_agreement)}" if dense_agreement else "")
         + ". The ratios set pinned runs against pinned runs and the others against the others.\n\n"

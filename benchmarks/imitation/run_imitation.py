@@ -39,7 +39,9 @@ arguments, rollout batch (split over 8 environments), reward network and policy;
 batch size is capped at the number of demonstration transitions (4 trajectories subsampled
 give about 200). Evaluation: ``--eval-episodes`` deterministic episodes on reset seeds
 1,000,000 + i, every ``--eval-every`` env steps (BC: gradient steps); with ``--stop-at`` the
-run ends at its first evaluation with at least that success rate.
+run ends at its first evaluation with at least that success rate, and with ``--stop-patience P``
+at the first whose policy, evaluated again at once on the next P - 1 sets of layouts, reaches it
+on every one (an interrupted confirmation is not resumed: training goes on).
 
 Every run has its own directory ``runs/bench_mujoco/<task>/imitation-<algo>-s<seed>/`` (or ``--run-dir``):
 ``result.json`` (the evaluations, rewritten after each one; what ``--combine`` reads) and
@@ -68,6 +70,8 @@ DATA = ROOT / "data" / "mujoco"
 ALGOS = ("gail", "airl", "bc")
 TUNED_NAMES = {"Hopper": "hopper", "Walker2d": "walker", "HalfCheetah": "half_cheetah", "Ant": "ant"}
 EVAL_SEED = 1_000_000
+#: Options added after runs were made, at their defaults: left out of a run's settings, so those runs resume.
+ADDED_LATER = {"stop_at": None, "stop_patience": 1}
 HELD_OUT_SEED = 3_000_000
 N_ENVS = 8
 KUKA_TASKS = ("KukaReach-v0", "KukaPushNext-v0")
@@ -223,6 +227,11 @@ def main() -> int:
                         help="settings in the library's tuned format (default: its tuned ones for the task)")
     parser.add_argument("--stop-at", type=float, default=None,
                         help="end the run at its first evaluation with at least this success rate (Kuka tasks)")
+    parser.add_argument("--stop-patience", type=int, default=1,
+                        help="with --stop-at: a policy that reaches it is evaluated again at once on the next "
+                             "stop-patience - 1 sets of --eval-episodes layouts (the k-th on reset seeds 1,000,000 "
+                             "+ k * eval-episodes + i, as dac_train's --stop-confirm), and the run ends when every "
+                             "one reaches it")
     parser.add_argument("--tag", default="", help="names the run directory apart (e.g. the settings compared)")
     parser.add_argument("--held-out-episodes", type=int, default=100,
                         help="a complete Kuka run's final test, on reset seeds 3,000,000 + i")
@@ -250,7 +259,7 @@ def main() -> int:
     result_file = path / "result.json"
     settings = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
                 if k not in ("status", "data", "runs", "run_dir", "steps")
-                and not (k == "stop_at" and v is None)}   # so a run begun before --stop-at existed resumes
+                and not (k in ADDED_LATER and v == ADDED_LATER[k])}
     if result_file.exists():
         result = json.loads(result_file.read_text())
         if result["settings"] != settings:
@@ -301,12 +310,24 @@ def _revision() -> str:
 
 
 def finished(args: argparse.Namespace, result: dict[str, Any]) -> bool:
-    """Whether the run is done: its last evaluation is at ``--steps``, or reached ``--stop-at``."""
+    """Whether the run is done: its last evaluation is at ``--steps``, or its policy reached
+    ``--stop-at`` on ``--stop-patience`` sets of layouts (the last row its last confirmation)."""
     if not result["evaluations"]:
         return False
     last = result["evaluations"][-1]
-    return last[result["x_key"]] >= args.steps or (args.stop_at is not None
-                                                   and last.get("success_rate", 0.0) >= args.stop_at)
+    return last[result["x_key"]] >= args.steps or (
+        args.stop_at is not None and last.get("success_rate", 0.0) >= args.stop_at
+        and last.get("confirms", 0) == args.stop_patience - 1)
+
+
+def confirm(args: argparse.Namespace, result: dict[str, Any], evaluate_on: Any) -> None:
+    """After an evaluation that reached ``--stop-at``: the same policy on the next sets of layouts,
+    ``evaluate_on(seed)`` each, recorded with ``confirms`` k, until one falls short or it held."""
+    k = 0
+    while (args.stop_at is not None and k < args.stop_patience - 1
+           and result["evaluations"][-1].get("success_rate", 0.0) >= args.stop_at):
+        k += 1
+        evaluate_on(EVAL_SEED + k * args.eval_episodes, k)
 
 
 def _record(args: argparse.Namespace, path: Path, result: dict[str, Any], x: int, row: dict[str, Any],
@@ -394,6 +415,9 @@ def train_adversarial(args: argparse.Namespace, demos: dict[str, np.ndarray], pa
             if steps >= next_eval or steps >= args.steps:
                 _record(args, path, result, steps, evaluate(eval_env, learner, args.eval_episodes), started,
                         done_before)
+                confirm(args, result, lambda seed, k: _record(
+                    args, path, result, steps, {**evaluate(eval_env, learner, args.eval_episodes, seed), "confirms": k},
+                    started, done_before))
                 next_eval = (steps // args.eval_every + 1) * args.eval_every
             if steps >= next_checkpoint or result["complete"]:
                 save()

@@ -213,12 +213,33 @@ def test_the_imitation_runner_stops_at_its_first_evaluation_at_the_stop_rate():
 
     finished = _runner().finished
     result = {"x_key": "env_steps", "evaluations": []}
-    args = argparse.Namespace(steps=10_000, stop_at=0.9)
+    args = argparse.Namespace(steps=10_000, stop_at=0.9, stop_patience=1)
     assert not finished(args, result)
     result["evaluations"].append({"env_steps": 2048, "success_rate": 0.88})
     assert not finished(args, result)
     result["evaluations"].append({"env_steps": 4096, "success_rate": 0.9})
     assert finished(args, result)
-    assert not finished(argparse.Namespace(steps=10_000, stop_at=None), result)   # no --stop-at: to --steps
+    assert not finished(argparse.Namespace(steps=10_000, stop_at=None, stop_patience=1), result)   # to --steps
     result["evaluations"].append({"env_steps": 10_240, "success_rate": 0.0})
-    assert finished(argparse.Namespace(steps=10_000, stop_at=None), result)
+    assert finished(argparse.Namespace(steps=10_000, stop_at=None, stop_patience=1), result)
+
+
+def test_the_imitation_runner_stops_only_once_the_policy_held_on_every_set_of_layouts():
+    import argparse
+
+    runner = _runner()
+    args = argparse.Namespace(steps=100_000, stop_at=0.9, stop_patience=3, eval_episodes=50)
+    result = {"x_key": "env_steps", "evaluations": [{"env_steps": 2048, "success_rate": 0.92}]}
+    asked = []
+
+    def evaluate_on(rates):
+        def run(seed, k):
+            asked.append(seed)
+            result["evaluations"].append({"env_steps": 2048, "success_rate": rates[k - 1], "confirms": k})
+        return run
+
+    runner.confirm(args, result, evaluate_on([0.86, 1.0]))   # the first confirmation falls short: no second
+    assert asked == [1_000_050] and not runner.finished(args, result)
+    result["evaluations"].append({"env_steps": 4096, "success_rate": 0.9})
+    runner.confirm(args, result, evaluate_on([0.94, 0.9]))
+    assert asked == [1_000_050, 1_000_050, 1_000_100] and runner.finished(args, result)

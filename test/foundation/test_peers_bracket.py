@@ -66,6 +66,7 @@ def test_an_each_round_run_evaluates_every_ppo_round_of_its_settings_and_stops_a
     coarse = bench_peers.command(args, "airl", 0, "kuka")
     assert fine[fine.index("--eval-every") + 1] == "2048"   # kuka_airl.json: 8 envs x 256 steps a round
     assert fine[fine.index("--stop-at") + 1] == "0.9" and "--stop-at" not in coarse
+    assert fine[fine.index("--stop-patience") + 1] == "3"
     assert fine[fine.index("--settings") + 1] == coarse[coarse.index("--settings") + 1]
     assert bench_peers.run_settings(args, "airl", 0, "kuka-each-round")["eval_every"] == 2048
     assert bench_peers.label_of("airl", "kuka-each-round") == "airl (kuka settings, evaluated each round)"
@@ -77,6 +78,19 @@ def test_each_round_agreement_counts_the_shared_evaluations_with_the_same_succes
     assert bench_peers.each_round_agreement(fine, coarse) == (2, 3)
 
 
+def test_a_pinned_run_is_at_90_where_its_policy_held_on_three_sets_of_layouts_not_at_a_lucky_evaluation():
+    evals = [{"x": 2000, "success_rate": 0.5}, {"x": 2250, "success_rate": 0.92},
+             {"x": 2250, "success_rate": 0.84, "confirms": 1},                  # the lucky one: not confirmed
+             {"x": 2500, "success_rate": 0.9}, {"x": 2500, "success_rate": 0.94, "confirms": 1},
+             {"x": 2500, "success_rate": 0.96, "confirms": 2}]
+    assert bench_peers.held_at(evals, 0.9) == 2500
+    assert bench_peers.held_at(evals[:5], 0.9) is None            # confirmation 2 not there yet
+    assert bench_peers.held_at(evals[:3], 0.9) is None
+    run = {"curve": ([2000, 2250, 2500], [0.5, 0.92, 0.9]), "reach_90": 2500}
+    assert bench_peers.crossed_after(run, True) == 2250            # the policy before the one that held
+    assert bench_peers.crossed_after(run, False) == 2000           # the coarse rule: the first evaluation at 90 %
+
+
 def test_a_dense_dac_run_is_the_coarse_one_evaluated_every_50_env_steps_and_stopped_at_90():
     import argparse
 
@@ -86,9 +100,11 @@ def test_a_dense_dac_run_is_the_coarse_one_evaluated_every_50_env_steps_and_stop
         dense = bench_peers.command(args, coarse + "-dense", 0, "")
         plain = bench_peers.command(args, coarse, 0, "")
         assert dense[dense.index("--dense-eval-every") + 1] == "50" and "--dense-eval-every" not in plain
-        assert dense[dense.index("--stop-at-success") + 1] == "0.9" and dense[dense.index("--stop-patience") + 1] == "1"
+        assert dense[dense.index("--stop-at-success") + 1] == "0.9" and dense[dense.index("--stop-patience") + 1] == "3"
+        assert "--stop-confirm" in dense
         extra = [a for a in dense if a not in plain]
-        assert set(extra) <= {"--dense-eval-every", "50", "--stop-at-success", "0.9", "--stop-patience", "1"} | {
+        assert set(extra) <= {"--dense-eval-every", "50", "--stop-at-success", "0.9", "--stop-confirm",
+                              "--stop-patience", "3"} | {
             str(p) for p in (args.work / "KukaReach-v0" / f"{coarse}-dense-s0",)}
         assert bench_peers.coarse_of(coarse + "-dense", 0, "") == (coarse, 0, "")
     assert bench_peers.label_of("dac-catch-up-dense", "") == "dac-catch-up (evaluated every 50 env steps)"
