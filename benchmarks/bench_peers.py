@@ -378,7 +378,7 @@ def report(args: argparse.Namespace) -> None:
             never[label] = min(r["last_x"] for r in runs)
     PLOT.parent.mkdir(exist_ok=True)
     plot_seed_curves(curves, PLOT, f"{TASK} from {args.demos} scripted demonstrations", "evaluation success rate",
-                     hline=0.9)
+                     hline=0.9, log_x_above=1000)
     ratios, is_pinned = [], {label_of(m, t): pinned(m, t) for m, _, t in found}
     for ours in (label_of(m, "") for m in OURS if m != "bc" and label_of(m, "") in medians):
         dac, name = medians[ours], "DAC's" if ours == "dac" else f"{ours}'s"

@@ -107,11 +107,13 @@ def plot_learning_curve(rows: Sequence[Mapping[str, Any]], path: Path, title: st
 
 def plot_seed_curves(curves: Mapping[str, Sequence[tuple[Sequence[float], Sequence[float]]]], path: Path,
                      title: str, ylabel: str, xlabel: str = "environment steps",
-                     hline: float | None = None) -> None:
+                     hline: float | None = None, log_x_above: float | None = None) -> None:
     """Paper-style plot: per label, the mean over seeds and a band of half a standard deviation.
 
     Args:
         curves: ``label -> [(x, y) per seed]``; seeds are interpolated onto the union of x.
+        log_x_above: an x axis linear up to this value and logarithmic beyond (curves of
+            methods a hundred times apart in steps on one plot); None: linear.
     """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -123,7 +125,10 @@ def plot_seed_curves(curves: Mapping[str, Sequence[tuple[Sequence[float], Sequen
         ax.fill_between(grid, mean - half, mean + half, color=line.get_color(), alpha=0.2)
     if hline is not None:
         ax.axhline(hline, color="grey", lw=0.8, ls="--")
-    ax.set_xlabel(xlabel)
+    if log_x_above is not None:
+        ax.set_xscale("symlog", linthresh=log_x_above)
+        ax.set_xlim(left=0)
+    ax.set_xlabel(xlabel + ("" if log_x_above is None else f" (logarithmic above {log_x_above:g})"))
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3)
