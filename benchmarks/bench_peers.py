@@ -197,9 +197,9 @@ def summary(args: argparse.Namespace, method: str, seed: int, tag: str) -> dict[
     if not evals:
         carried = RunRecords("peers").load(record_name(method, seed, tag), run_settings(args, method, seed, tag))
         return None if carried is None else {**carried.summary, "carried": carried}
-    test, ordinary = held_out(path), [e for e in evals if not e.get("confirms")]
-    held = held_at(evals, 0.9) if pinned(method, tag) else None
-    return {"seed": seed, "reach_90": held if pinned(method, tag) else first_reaching(ordinary, 0.9),
+    test, ordinary, pin = held_out(path), [e for e in evals if not e.get("confirms")], pinned(method, tag)
+    held = held_at(evals, 0.9) if pin else None
+    return {"seed": seed, "reach_90": held if pin else first_reaching(ordinary, 0.9),
             "best": max(e["success_rate"] for e in ordinary), "final": ordinary[-1]["success_rate"],
             "last_x": int(evals[-1]["x"]), "held_out": None if test is None else test["success_rate"],
             "curve": ([e["x"] for e in ordinary], [e["success_rate"] for e in ordinary]),
@@ -233,12 +233,13 @@ def command(args: argparse.Namespace, method: str, seed: int, tag: str) -> list[
                      "--no-progress"]
         return [sys.executable, str(Path(__file__).resolve()), "--held-out-of", str(path),
                 str(args.held_out_episodes), "--", *train]
+    stop = ["--stop-at", "0.9", "--stop-patience", str(PATIENCE)] if tag.endswith(EACH_ROUND) else []
     return [str(IMITATION_PYTHON), str(HERE / "imitation" / "run_imitation.py"), "--task", TASK, "--algo", method,
             "--seed", str(seed), "--steps", str(args.adversarial_steps), "--demos", str(args.demos),
             "--subsampling", "1", "--eval-every", str(eval_every(args, method, tag)), "--eval-episodes", "50",
             "--checkpoint-every", str(args.adversarial_eval_every), "--demo-file", demos, "--tag", tag,
             "--held-out-episodes", str(args.held_out_episodes), "--runs", str(args.work),
-            "--settings", str(settings_file(method, tag)), *(["--stop-at", "0.9", "--stop-patience", str(PATIENCE)] if tag.endswith(EACH_ROUND) else [])]
+            "--settings", str(settings_file(method, tag)), *stop]
 
 
 def train_then_test(path: Path, train: list[str], episodes: int) -> int:
@@ -395,16 +396,18 @@ def report(args: argparse.Namespace) -> None:
                 ratios.append(f"{label}: more than {steps / dac:.2f}x DAC's env steps to 90 % (never there in its "
                               f"{steps} env steps, against DAC's median {dac})")
     seeds = " ".join(map(str, args.seeds))
-    agreement = []
+    agreement, dense_agreement = [], []   # each pinned run's evaluations against its coarser run's
     for (method, seed, tag), fine in found.items():
         coarse = coarse_of(method, seed, tag)
-        if tag.endswith(EACH_ROUND) and fine is not None and found.get(coarse) is not None:
-            same, shared = each_round_agreement(fine, found[coarse])
-            at = (f"both at revision {revisions[coarse]}" if revisions[coarse] == revisions[method, seed, tag] else
-                  f"the coarser run at revision {revisions[coarse]}, this one at {revisions[method, seed, tag]}")
-            agreement.append(f"{same} of {shared} for seed {seed} ({at})")
-    dense_agreement = [each_round_agreement(fine, found[coarse_of(*run)]) for run, fine in found.items()
-                       if run[0].endswith(DENSE) and fine is not None and found.get(coarse_of(*run)) is not None]
+        if not pinned(method, tag) or fine is None or found.get(coarse) is None:
+            continue
+        same, shared = shared_agreement(fine, found[coarse])
+        if method.endswith(DENSE):
+            dense_agreement.append((same, shared))
+            continue
+        at = (f"both at revision {revisions[coarse]}" if revisions[coarse] == revisions[method, seed, tag] else
+              f"the coarser run at revision {revisions[coarse]}, this one at {revisions[method, seed, tag]}")
+        agreement.append(f"{same} of {shared} for seed {seed} ({at})")
     body = (
         f"Command: `python benchmarks/bench_peers.py --seeds {seeds} --demos {args.demos} --steps {args.steps} "
         f"--adversarial-steps {args.adversarial_steps} --report-only` (this section, from every run there is). "
@@ -458,9 +461,9 @@ def run_revision(args: argparse.Namespace, method: str, seed: int, tag: str, fou
     return json.loads(result.read_text()).get("revision", "unknown") if result.exists() else "unknown"
 
 
-def each_round_agreement(fine: dict[str, Any], coarse: dict[str, Any]) -> tuple[int, int]:
-    """(agreeing, shared): of the env-step counts at which both an each-round run and its coarser
-    run were evaluated, how many have the same success rate in both."""
+def shared_agreement(fine: dict[str, Any], coarse: dict[str, Any]) -> tuple[int, int]:
+    """(agreeing, shared): of the env-step counts at which both a pinned run and its coarser run
+    were evaluated, how many have the same success rate in both."""
     rates = dict(zip(*coarse["curve"]))
     shared = [(x, r) for x, r in zip(*fine["curve"]) if x in rates]
     return sum(r == rates[x] for x, r in shared), len(shared)

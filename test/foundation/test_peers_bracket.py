@@ -72,10 +72,10 @@ def test_an_each_round_run_evaluates_every_ppo_round_of_its_settings_and_stops_a
     assert bench_peers.label_of("airl", "kuka-each-round") == "airl (kuka settings, evaluated each round)"
 
 
-def test_each_round_agreement_counts_the_shared_evaluations_with_the_same_success():
+def test_shared_agreement_counts_the_shared_evaluations_with_the_same_success():
     fine = _summary(([0, 2048, 4096, 10_240, 12_288, 20_480], [0.0, 0.1, 0.2, 0.3, 0.5, 0.9]))
     coarse = _summary(([0, 10_240, 20_480, 30_720], [0.0, 0.3, 0.88, 1.0]))
-    assert bench_peers.each_round_agreement(fine, coarse) == (2, 3)
+    assert bench_peers.shared_agreement(fine, coarse) == (2, 3)
 
 
 def test_a_pinned_run_is_at_90_where_its_policy_held_on_three_sets_of_layouts_not_at_a_lucky_evaluation():
