@@ -60,7 +60,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -320,9 +320,9 @@ def finished(args: argparse.Namespace, result: dict[str, Any]) -> bool:
         and last.get("confirms", 0) == args.stop_patience - 1)
 
 
-def confirm(args: argparse.Namespace, result: dict[str, Any], evaluate_on: Any) -> None:
+def confirm(args: argparse.Namespace, result: dict[str, Any], evaluate_on: Callable[[int, int], None]) -> None:
     """After an evaluation that reached ``--stop-at``: the same policy on the next sets of layouts,
-    ``evaluate_on(seed)`` each, recorded with ``confirms`` k, until one falls short or it held."""
+    ``evaluate_on(seed, k)`` each (recording its row with ``confirms`` k), until one falls short or it held."""
     k = 0
     while (args.stop_at is not None and k < args.stop_patience - 1
            and result["evaluations"][-1].get("success_rate", 0.0) >= args.stop_at):
